@@ -1,7 +1,8 @@
 //! detp: global illumination by Density Estimation on the Tangent Plane (Lastra et al.),
 //! with photons traced through glTF scenes by Intel Embree.
 //!
-//! Layers, imports pointing down only: `cli` (in the binary) → `report` / `generate` → `detp` / `reference` → `photon` →
+//! Layers, imports pointing down only: `cli` (in the binary) → `report` / `generate` /
+//! `render` → `detp` / `reference` → `photon` →
 //! `scene` / `embree` → `geom`, `atomic`. `embree` is the only module with `unsafe`.
 
 pub mod atomic;
@@ -12,5 +13,6 @@ pub mod geom;
 pub mod output;
 pub mod photon;
 pub mod reference;
+pub mod render;
 pub mod report;
 pub mod scene;

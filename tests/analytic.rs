@@ -119,6 +119,7 @@ fn furnace_box_irradiance_is_pi_le_over_one_minus_rho() {
             base_color: Vec3::splat(rho as f32),
             emission: Vec3::splat(le),
             double_sided: false,
+            ..MaterialData::default()
         }],
         ..GltfDocument::default()
     };

@@ -19,12 +19,14 @@ fn compare_writes_csv_markdown_and_plots_whose_numbers_hold_together() {
             normals: None,
             indices: vec![0, 3, 2, 0, 2, 1],
             material: 0,
+            ..detp::output::gltf_writer::MeshData::default()
         }],
         materials: vec![detp::output::gltf_writer::MaterialData {
             name: "black".into(),
             base_color: glam::Vec3::ZERO,
             emission: glam::Vec3::ZERO,
             double_sided: false,
+            ..detp::output::gltf_writer::MaterialData::default()
         }],
         lights: vec![detp::output::gltf_writer::PunctualLight {
             name: "bulb".into(),

@@ -235,6 +235,7 @@ fn degenerate_and_non_finite_triangles_are_dropped_without_changing_the_light() 
         normals: None,
         indices: vec![0, 1, 2, 0, 1, 3, 1, 1, 0, 0, 4, 1],
         material: 0,
+        ..MeshData::default()
     });
     let a = load_scene(&write(dir.path(), "clean.gltf", &clean));
     let b = load_scene(&write(dir.path(), "dirty.gltf", &dirty));
@@ -317,6 +318,7 @@ fn concave_corner_second_intersection_prevents_the_darkening() {
         normals: None,
         indices: vec![0, 3, 2, 0, 2, 1],
         material: 0,
+        ..MeshData::default()
     };
     let wall = MeshData {
         name: "wall".into(),
@@ -329,6 +331,7 @@ fn concave_corner_second_intersection_prevents_the_darkening() {
         normals: None,
         indices: vec![0, 1, 2, 0, 2, 3],
         material: 0,
+        ..MeshData::default()
     };
     let doc = GltfDocument {
         meshes: vec![floor, wall],
@@ -766,6 +769,7 @@ fn needle_triangles_are_traced_not_dropped() {
             normals: None,
             indices,
             material: 0,
+            ..MeshData::default()
         }],
         materials: vec![grey(0.5)],
         lights: vec![point_light(Vec3::new(0.0, 0.5, 0.0), 1.0)],
@@ -865,6 +869,7 @@ fn a_single_triangle_scene() {
             normals: None,
             indices: vec![0, 1, 2],
             material: 0,
+            ..MeshData::default()
         }],
         materials: vec![grey(0.5)],
         lights: vec![point_light(Vec3::new(0.0, 1.0, 0.0), 1.0)],

@@ -24,6 +24,7 @@ fn four_emitter_doc() -> GltfDocument {
                 base_color: Vec3::ZERO,
                 emission: Vec3::splat(4.0),
                 double_sided: false,
+                ..MaterialData::default()
             },
         ],
         lights: vec![

@@ -148,6 +148,7 @@ fn furnace_within_4_standard_errors() {
             base_color: Vec3::splat(rho as f32),
             emission: Vec3::splat(le),
             double_sided: false,
+            ..MaterialData::default()
         }],
         ..GltfDocument::default()
     };

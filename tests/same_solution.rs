@@ -221,7 +221,7 @@ proptest! {
         }
         let indices = (0..positions.len() as u32).collect();
         let doc = GltfDocument {
-            meshes: vec![MeshData { name: "soup".into(), positions, normals: None, indices, material: 0 }],
+            meshes: vec![MeshData { name: "soup".into(), positions, normals: None, indices, material: 0, ..MeshData::default() }],
             materials: vec![material("grey", 0.7)],
             lights: vec![point_light(Vec3::from(light), 1.0)],
             ..GltfDocument::default()

@@ -17,12 +17,14 @@ fn plane_scene(dir: &std::path::Path) -> std::path::PathBuf {
             normals: None,
             indices: vec![0, 3, 2, 0, 2, 1],
             material: 0,
+            ..MeshData::default()
         }],
         materials: vec![MaterialData {
             name: "black".into(),
             base_color: Vec3::ZERO,
             emission: Vec3::ZERO,
             double_sided: false,
+            ..MaterialData::default()
         }],
         lights: vec![PunctualLight {
             name: "bulb".into(),

@@ -127,8 +127,8 @@ pub fn info(path: &Path, allow_external_files: bool) -> Result<(), Failure> {
         };
         let p = c.position.as_dvec3() + o;
         println!(
-            "  {:<24} {projection}, at ({:.4}, {:.4}, {:.4}) m",
-            c.name, p.x, p.y, p.z
+            "  {:<3} {:<20} {projection}, at ({:.4}, {:.4}, {:.4}) m",
+            c.index, c.name, p.x, p.y, p.z
         );
     }
     let r = &scene.report;

@@ -73,9 +73,8 @@ pub enum MethodArg {
     Fixed(Method),
 }
 
-pub struct IrradianceArgs {
-    pub scene: PathBuf,
-    pub points: PointSource,
+/// How irradiance is estimated: shared by `detp irradiance` and `detp render`.
+pub struct Estimation {
     pub method: MethodArg,
     pub photons: u64,
     pub radius: Radius,
@@ -84,13 +83,85 @@ pub struct IrradianceArgs {
     pub q: f32,
     pub depth: Option<u32>,
     pub k: usize,
-    pub out: PathBuf,
-    pub stats: Option<PathBuf>,
     pub rays: Option<PathBuf>,
-    pub allow_external_files: bool,
     pub memory_limit: u64,
     /// Stop tracing once the 95th-percentile relative standard error is below this.
     pub target_error: Option<f64>,
+}
+
+/// Irradiance and standard error per point, with what the run measured.
+pub struct Estimate {
+    pub irradiance: Vec<DVec3>,
+    pub standard_error: Vec<DVec3>,
+    pub method: Method,
+    pub radius: f32,
+    pub stats: serde_json::Map<String, serde_json::Value>,
+}
+
+/// What `detp irradiance` writes, told by each `--out` file's extension.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    Csv(PathBuf),
+    /// The scene with per-vertex irradiance (`.glb`, or `.gltf` with an embedded buffer).
+    LitGltf(PathBuf),
+}
+
+impl Output {
+    pub fn from_path(path: PathBuf) -> Result<Output, Failure> {
+        let extension = path
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase());
+        match extension.as_deref() {
+            Some("csv") => Ok(Output::Csv(path)),
+            Some("glb" | "gltf") => Ok(Output::LitGltf(path)),
+            _ => Err(Failure::Input(format!(
+                "{}: cannot tell what to write; give a .csv, .glb or .gltf file",
+                path.display()
+            ))),
+        }
+    }
+}
+
+pub struct IrradianceArgs {
+    pub scene: PathBuf,
+    pub points: PointSource,
+    pub estimation: Estimation,
+    pub outputs: Vec<Output>,
+    /// Cut triangles to this edge length (m, or % of the diagonal) before taking vertices.
+    pub refine: Option<Radius>,
+    pub stats: Option<PathBuf>,
+    pub allow_external_files: bool,
+}
+
+/// Bytes per vertex of a refined mesh while it is in use (position, normal, point, disc,
+/// index entry, irradiance and error).
+const BYTES_PER_REFINED_VERTEX: f64 = 160.0;
+
+/// The scene with triangles cut to edges of at most `length`, after a memory check.
+pub fn refine(
+    scene: &detp::scene::Scene,
+    scene_path: &Path,
+    length: Radius,
+    memory_limit: u64,
+) -> Result<detp::scene::Scene, Failure> {
+    let metres = match length {
+        Radius::Absolute(m) => m,
+        Radius::Relative(f) => f * scene.bounds.diagonal(),
+        Radius::Auto => f32::NAN,
+    };
+    if !(metres.is_finite() && metres > 0.0) {
+        return Err(Failure::Input(format!(
+            "{}: --refine {length} gives {metres} m for this scene; give a length in metres",
+            scene_path.display()
+        )));
+    }
+    check_memory(
+        &format!("refining to {metres:.4} m edges"),
+        scene.refined_vertex_estimate(metres) as f64 * BYTES_PER_REFINED_VERTEX,
+        memory_limit,
+        "give a longer --refine length",
+    )?;
+    Ok(scene.refined(metres))
 }
 
 /// Peak resident memory of this process so far (Linux `VmHWM`), in bytes.
@@ -102,14 +173,21 @@ fn peak_memory_bytes() -> Option<u64> {
 }
 
 /// Seconds per phase of a run, in the order they happen.
-struct PhaseClock {
+pub struct PhaseClock {
     last: Instant,
-    seconds: serde_json::Map<String, serde_json::Value>,
+    pub seconds: serde_json::Map<String, serde_json::Value>,
 }
 
 impl PhaseClock {
+    pub fn start() -> PhaseClock {
+        PhaseClock {
+            last: Instant::now(),
+            seconds: serde_json::Map::new(),
+        }
+    }
+
     /// Records the time since the previous lap under `name`.
-    fn lap(&mut self, name: &str) {
+    pub fn lap(&mut self, name: &str) {
         self.record(name, self.last.elapsed().as_secs_f64());
     }
 
@@ -125,27 +203,126 @@ fn input(e: impl std::fmt::Display) -> Failure {
 }
 
 pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
-    let mut phases = PhaseClock {
-        last: Instant::now(),
-        seconds: serde_json::Map::new(),
-    };
-
+    let mut phases = PhaseClock::start();
+    if !matches!(args.points, PointSource::Vertices)
+        && args.outputs.iter().any(|o| matches!(o, Output::LitGltf(_)))
+    {
+        return Err(Failure::Input(
+            "a lit .glb/.gltf carries irradiance per vertex: give --vertices".into(),
+        ));
+    }
+    if args.refine.is_some() && !matches!(args.points, PointSource::Vertices) {
+        return Err(Failure::Input(
+            "--refine cuts the mesh whose vertices are the points: give --vertices".into(),
+        ));
+    }
     let scene = load_scene(&args.scene, args.allow_external_files)?;
     let bvh = build_bvh(&scene)?;
     phases.lap("load_seconds");
+    // Photons are traced in the scene as loaded; a refined copy only supplies the points
+    // and the mesh the lit glTF carries.
+    let refined = match args.refine {
+        Some(length) => Some(refine(
+            &scene,
+            &args.scene,
+            length,
+            args.estimation.memory_limit,
+        )?),
+        None => None,
+    };
+    let mesh = refined.as_ref().unwrap_or(&scene);
+    let pts = args.points.load(mesh, args.estimation.seed)?;
+    phases.lap("points_seconds");
+    let estimate = estimate(
+        &args.scene,
+        &scene,
+        &bvh,
+        &pts,
+        &args.estimation,
+        &mut phases,
+    )?;
+    let Estimate {
+        irradiance,
+        standard_error,
+        method,
+        radius,
+        mut stats,
+    } = estimate;
 
-    let pts = args.points.load(&scene, args.seed)?;
-    let radius = args.radius.resolve(&scene, &pts);
+    let mut written = Vec::new();
+    for output in &args.outputs {
+        let (path, result) = match output {
+            Output::Csv(path) => (
+                path,
+                detp::atomic::write_bytes(
+                    path,
+                    points_csv(&pts, &irradiance, &standard_error).as_bytes(),
+                ),
+            ),
+            Output::LitGltf(path) => (
+                path,
+                detp::output::lit::lit_document(
+                    mesh,
+                    &irradiance,
+                    format!(
+                        "{} lit by detp irradiance --method {} --photons {} --radius {} --seed {}",
+                        args.scene.display(),
+                        method,
+                        args.estimation.photons,
+                        args.estimation.radius,
+                        args.estimation.seed
+                    ),
+                )
+                .write(path),
+            ),
+        };
+        result.map_err(|e| Failure::Input(format!("{}: cannot write ({e})", path.display())))?;
+        written.push(path.display().to_string());
+    }
+    phases.lap("write_seconds");
+
+    let mean = irradiance.iter().copied().sum::<DVec3>() / irradiance.len().max(1) as f64;
+    println!(
+        "{}: {} points, d = {radius:.5} m ({}), mean E = ({:.5}, {:.5}, {:.5}) W/m²; wrote {}",
+        method,
+        pts.len(),
+        args.estimation.radius,
+        mean.x,
+        mean.y,
+        mean.z,
+        written.join(", ")
+    );
+    if let Some(path) = &args.stats {
+        stats.insert("scene".into(), json!(args.scene.display().to_string()));
+        stats.insert("points".into(), json!(pts.len()));
+        stats.insert("phases".into(), serde_json::Value::Object(phases.seconds));
+        stats.insert("peak_memory_bytes".into(), json!(peak_memory_bytes()));
+        write_stats(path, &stats)?;
+    }
+    Ok(())
+}
+
+/// Irradiance at `pts` by the chosen method, with the memory checks, progress bars and
+/// statistics every command that estimates shares.
+pub fn estimate(
+    scene_path: &Path,
+    scene: &detp::scene::Scene,
+    bvh: &detp::embree::TriangleScene,
+    pts: &Points,
+    args: &Estimation,
+    phases: &mut PhaseClock,
+) -> Result<Estimate, Failure> {
+    let radius = args.radius.resolve(scene, pts);
     if !(radius.is_finite() && radius > 0.0) {
         return Err(Failure::Input(format!(
             "{}: --radius {} gives {radius} m for this scene; give an absolute radius",
-            args.scene.display(),
+            scene_path.display(),
             args.radius
         )));
     }
     let discs = pts.discs(radius);
     let segments_estimate =
-        detp::detp::memory::segments_per_photon(&scene, args.max_bounces) * args.photons as f64;
+        detp::detp::memory::segments_per_photon(scene, args.max_bounces) * args.photons as f64;
     let method = match args.method {
         MethodArg::Fixed(m) => m,
         MethodArg::Auto => {
@@ -166,9 +343,7 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
             choice.method
         }
     };
-    phases.lap("points_seconds");
-
-    let tracer = Tracer::new(&scene, &bvh);
+    let tracer = Tracer::new(scene, bvh);
     let settings = TraceSettings {
         photons: args.photons,
         seed: args.seed,
@@ -179,17 +354,17 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
     if args.rays.is_none() && tracer.emitters().is_empty() && args.photons > 0 {
         return Err(Failure::Input(format!(
             "{}: the scene has no lights and no emissive surfaces",
-            args.scene.display()
+            scene_path.display()
         )));
     }
 
     let threads = rayon::current_num_threads();
     let segments_estimate =
-        detp::detp::memory::segments_per_photon(&scene, args.max_bounces) * args.photons as f64;
+        detp::detp::memory::segments_per_photon(scene, args.max_bounces) * args.photons as f64;
     if !stream && args.rays.is_none() {
         check_memory(
             &format!("storing the rays of {} photons", args.photons),
-            detp::detp::memory::ray_store_bytes(&scene, args.photons, args.max_bounces),
+            detp::detp::memory::ray_store_bytes(scene, args.photons, args.max_bounces),
             args.memory_limit,
             "lower --photons, or use --method disc-embree, which streams rays instead of storing them",
         )?;
@@ -217,7 +392,7 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
                 q: args.q,
                 threads,
             },
-            &scene,
+            scene,
         ),
         args.memory_limit,
         index_advice,
@@ -272,7 +447,7 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
                     return Err(Failure::Input(format!(
                         "{}: these rays were traced in another scene (or another version of {})",
                         path.display(),
-                        args.scene.display()
+                        scene_path.display()
                     )));
                 }
                 stats.insert("photons".into(), json!(header.photons));
@@ -358,40 +533,26 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
         );
     }
 
-    let csv = points_csv(&pts, &irradiance, &standard_error);
-    detp::atomic::write_bytes(&args.out, csv.as_bytes())
-        .map_err(|e| Failure::Input(format!("{}: cannot write ({e})", args.out.display())))?;
-    phases.lap("write_seconds");
-
-    let mean = irradiance.iter().copied().sum::<DVec3>() / irradiance.len().max(1) as f64;
-    println!(
-        "{}: {} points, d = {radius:.5} m ({}), mean E = ({:.5}, {:.5}, {:.5}) W/m²; wrote {}",
+    stats.insert("method".into(), json!(method.name()));
+    stats.insert("radius_m".into(), json!(radius));
+    stats.insert("seed".into(), json!(args.seed));
+    stats.insert("q".into(), json!(args.q));
+    stats.insert("threads".into(), json!(rayon::current_num_threads()));
+    Ok(Estimate {
+        irradiance,
+        standard_error,
         method,
-        pts.len(),
-        args.radius,
-        mean.x,
-        mean.y,
-        mean.z,
-        args.out.display()
-    );
-    if let Some(path) = &args.stats {
-        stats.insert("method".into(), json!(method.name()));
-        stats.insert("scene".into(), json!(args.scene.display().to_string()));
-        stats.insert("points".into(), json!(pts.len()));
-        stats.insert("radius_m".into(), json!(radius));
-        stats.insert("seed".into(), json!(args.seed));
-        stats.insert("q".into(), json!(args.q));
-        stats.insert("threads".into(), json!(rayon::current_num_threads()));
-        stats.insert("phases".into(), serde_json::Value::Object(phases.seconds));
-        stats.insert("peak_memory_bytes".into(), json!(peak_memory_bytes()));
-        let text = serde_json::to_string_pretty(&serde_json::Value::Object(stats))
-            .expect("JSON of plain values");
-        write_stats(path, &text)?;
-    }
-    Ok(())
+        radius,
+        stats,
+    })
 }
 
-fn write_stats(path: &Path, text: &str) -> Result<(), Failure> {
+/// Writes run statistics as pretty JSON.
+pub fn write_stats(
+    path: &Path,
+    stats: &serde_json::Map<String, serde_json::Value>,
+) -> Result<(), Failure> {
+    let text = serde_json::to_string_pretty(stats).expect("JSON of plain values");
     detp::atomic::write_bytes(path, text.as_bytes())
         .map_err(|e| Failure::Input(format!("{}: cannot write ({e})", path.display())))
 }

@@ -1,12 +1,14 @@
 //! Commands of the `detp` binary. Each command parses its flags, calls the library and
 //! prints; no light transport is computed here.
 
+mod batch;
 mod bench;
 mod commands;
 mod compare;
 mod irradiance;
 mod progress;
 mod reference;
+mod render;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -66,6 +68,21 @@ enum Command {
     /// writes compare.csv, compare.md and plots (SVG, PNG) of error against time and of
     /// time against r = Δx/d, with the error of each run against a path-traced reference.
     Compare(CompareFlags),
+    /// Render the scene lit by DETP to an EXR image of linear radiance
+    /// L = Le + albedo/π·E (W/(m²·sr)), one primary ray per pixel centre.
+    Render(RenderFlags),
+    /// Run the jobs of a TOML file (scene × command × parameters × outputs), one results
+    /// folder per job with its outputs and stats.json. A rerun skips the jobs whose outputs
+    /// are complete; a failing job is reported and the others go on; the exit status is
+    /// non-zero when any job failed. Format: README, "Batch jobs".
+    Batch {
+        /// The jobs file.
+        jobs: PathBuf,
+        /// Where the job folders go (default: the file's `results` key, else
+        /// NAME-results beside a jobs file NAME.toml).
+        #[arg(long, value_name = "DIR")]
+        results: Option<PathBuf>,
+    },
     /// Generate a test scene as glTF.
     #[command(subcommand)]
     Scene(SceneCommand),
@@ -166,6 +183,85 @@ struct IrradianceFlags {
     /// N points uniform over the surface area (seeded by --seed).
     #[arg(long, value_name = "N", value_parser = parse_count)]
     samples: Option<u64>,
+    #[command(flatten)]
+    estimation: EstimationFlags,
+    /// Output file, by extension (repeat for several; each written atomically):
+    /// .csv — x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b (W/m²);
+    /// .glb or .gltf — the scene with per-vertex irradiance _IRRADIANCE (W/m²) and
+    /// COLOR_0 = albedo·E/π × exposure (needs --vertices).
+    #[arg(long, value_name = "FILE", required = true)]
+    out: Vec<PathBuf>,
+    /// With --vertices: first cut every triangle so that no edge is longer than this
+    /// (metres, or % of the diagonal), for smooth per-vertex output; photons are traced in
+    /// the scene as it is.
+    #[arg(long, value_name = "LENGTH", value_parser = parse_length)]
+    refine: Option<detp::detp::points::Radius>,
+    /// Also write run statistics as JSON: time per phase (s), segments, ray-disc tests,
+    /// crossings, index sizes, peak memory (bytes).
+    #[arg(long, value_name = "FILE.json")]
+    stats: Option<PathBuf>,
+    #[command(flatten)]
+    load: LoadFlags,
+}
+
+#[derive(clap::Args)]
+struct RenderFlags {
+    /// The scene (.gltf or .glb).
+    scene: PathBuf,
+    /// The glTF camera, by index (0, 1, …) or name. Default: the scene's first camera, or
+    /// an automatic one framing the bounds when the scene has none.
+    #[arg(long, value_name = "NAME|INDEX")]
+    camera: Option<String>,
+    /// Image width in pixels (default 512, or from --height and the camera's aspect ratio).
+    #[arg(long, value_name = "PIXELS")]
+    width: Option<u32>,
+    /// Image height in pixels (default: from the width and the camera's aspect ratio).
+    #[arg(long, value_name = "PIXELS")]
+    height: Option<u32>,
+    /// Estimate irradiance with DETP at each pixel's visible point (one disc per pixel)
+    /// instead of at the visible vertices, interpolated over each triangle.
+    #[arg(long)]
+    at_pixels: bool,
+    /// Without --at-pixels: cut triangles to edges of at most this length first (metres,
+    /// or % of the diagonal), so that vertex values resolve the lighting.
+    #[arg(long, value_name = "LENGTH", value_parser = parse_length)]
+    refine: Option<detp::detp::points::Radius>,
+    /// The EXR to write: linear RGB radiance in W/(m²·sr), ZIP-compressed scan lines.
+    #[arg(long, value_name = "FILE.exr")]
+    out: PathBuf,
+    /// Write 16-bit half floats instead of 32-bit floats.
+    #[arg(long)]
+    half: bool,
+    /// Also write an 8-bit sRGB PNG preview: each channel × exposure, clipped to [0, 1],
+    /// sRGB-encoded.
+    #[arg(long, value_name = "FILE.png")]
+    preview: Option<PathBuf>,
+    /// Preview exposure in sr·m²/W (default: the log-average luminance of the lit pixels
+    /// maps to 0.18).
+    #[arg(long, value_name = "SCALE")]
+    exposure: Option<f32>,
+    /// Also write run statistics as JSON.
+    #[arg(long, value_name = "FILE.json")]
+    stats: Option<PathBuf>,
+    #[command(flatten)]
+    estimation: EstimationFlags,
+    #[command(flatten)]
+    load: LoadFlags,
+}
+
+/// `--refine`: metres or a percentage of the diagonal.
+fn parse_length(text: &str) -> Result<detp::detp::points::Radius, String> {
+    match text.parse::<detp::detp::points::Radius>() {
+        Ok(detp::detp::points::Radius::Auto) | Err(_) => Err(format!(
+            "'{text}' is not a length: give metres (0.05) or a percentage of the scene's diagonal (2%)"
+        )),
+        Ok(length) => Ok(length),
+    }
+}
+
+/// How irradiance is estimated (`detp irradiance`, `detp render`).
+#[derive(clap::Args)]
+struct EstimationFlags {
     /// raw | sphere-cache | disc-embree | disc-octree (DETP, all the same solution),
     /// photon-map (Jensen's k nearest landings, the baseline), or auto (chosen from
     /// r = Δx/d and the sphere cache's inner-sphere size; printed with the reason).
@@ -195,13 +291,6 @@ struct IrradianceFlags {
     /// photon-map: number of nearest photon landings.
     #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u64).range(1..))]
     k: u64,
-    /// Output CSV (written atomically).
-    #[arg(long, value_name = "FILE.csv")]
-    out: PathBuf,
-    /// Also write run statistics as JSON: time per phase (s), segments, ray-disc tests,
-    /// crossings, index sizes, peak memory (bytes).
-    #[arg(long, value_name = "FILE.json")]
-    stats: Option<PathBuf>,
     /// Reuse the rays of `detp trace` instead of tracing (must come from the same scene).
     #[arg(long, value_name = "FILE")]
     rays: Option<PathBuf>,
@@ -211,8 +300,24 @@ struct IrradianceFlags {
     /// and the photons used.
     #[arg(long, value_name = "ERROR", value_parser = parse_fraction)]
     target_error: Option<f64>,
-    #[command(flatten)]
-    load: LoadFlags,
+}
+
+impl EstimationFlags {
+    fn estimation(self, memory_limit: u64) -> irradiance::Estimation {
+        irradiance::Estimation {
+            method: self.method,
+            photons: self.photons,
+            radius: self.radius,
+            seed: self.seed,
+            max_bounces: self.max_bounces,
+            q: self.q,
+            depth: self.depth.0,
+            k: self.k as usize,
+            rays: self.rays,
+            memory_limit,
+            target_error: self.target_error,
+        }
+    }
 }
 
 /// `--depth`: an octree depth 0–20, or auto (None).
@@ -445,7 +550,23 @@ pub fn run() -> i32 {
     let memory_limit = cli
         .max_memory
         .unwrap_or_else(detp::detp::memory::default_limit_bytes);
-    let result = match cli.command {
+    match execute(cli.command, memory_limit) {
+        Ok(()) => 0,
+        Err(Failure::Input(message)) => {
+            eprintln!("detp: {message}");
+            2
+        }
+        Err(Failure::Internal(message)) => {
+            eprintln!("detp: internal error: {message}");
+            1
+        }
+    }
+}
+
+/// Runs one command (from the command line, or a job of `detp batch`).
+fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
+    match command {
+        Command::Batch { jobs, results } => batch::run(&jobs, results.as_deref(), memory_limit),
         Command::Info { scene, load } => commands::info(&scene, load.allow_external_files),
         Command::Trace {
             scene,
@@ -500,28 +621,52 @@ pub fn run() -> i32 {
             &f.out,
             f.load.allow_external_files,
         ),
-        Command::Irradiance(f) => irradiance::run(&irradiance::IrradianceArgs {
-            points: match (f.points, f.vertices, f.samples) {
-                (Some(path), _, _) => irradiance::PointSource::Csv(path),
-                (None, true, _) => irradiance::PointSource::Vertices,
-                (None, false, n) => irradiance::PointSource::Samples(n.unwrap_or(0) as usize),
-            },
-            scene: f.scene,
-            method: f.method,
-            photons: f.photons,
-            radius: f.radius,
-            seed: f.seed,
-            max_bounces: f.max_bounces,
-            q: f.q,
-            depth: f.depth.0,
-            k: f.k as usize,
-            out: f.out,
-            stats: f.stats,
-            rays: f.rays,
-            allow_external_files: f.load.allow_external_files,
-            memory_limit,
-            target_error: f.target_error,
-        }),
+        Command::Irradiance(f) => f
+            .out
+            .into_iter()
+            .map(irradiance::Output::from_path)
+            .collect::<Result<Vec<_>, _>>()
+            .and_then(|outputs| {
+                irradiance::run(&irradiance::IrradianceArgs {
+                    points: match (f.points, f.vertices, f.samples) {
+                        (Some(path), _, _) => irradiance::PointSource::Csv(path),
+                        (None, true, _) => irradiance::PointSource::Vertices,
+                        (None, false, n) => {
+                            irradiance::PointSource::Samples(n.unwrap_or(0) as usize)
+                        }
+                    },
+                    scene: f.scene,
+                    estimation: f.estimation.estimation(memory_limit),
+                    outputs,
+                    refine: f.refine,
+                    stats: f.stats,
+                    allow_external_files: f.load.allow_external_files,
+                })
+            }),
+        Command::Render(f) => match f.exposure {
+            Some(x) if !(x.is_finite() && x > 0.0) => Err(Failure::Input(format!(
+                "--exposure must be positive and finite, not {x}"
+            ))),
+            _ => render::run(&render::RenderArgs {
+                scene: f.scene,
+                camera: f.camera,
+                width: f.width,
+                height: f.height,
+                at_pixels: f.at_pixels,
+                refine: f.refine,
+                out: f.out,
+                precision: if f.half {
+                    detp::output::image::Precision::Half
+                } else {
+                    detp::output::image::Precision::Float
+                },
+                preview: f.preview,
+                exposure: f.exposure,
+                stats: f.stats,
+                estimation: f.estimation.estimation(memory_limit),
+                allow_external_files: f.load.allow_external_files,
+            }),
+        },
         Command::Scene(SceneCommand::Tree {
             triangles,
             seed,
@@ -554,16 +699,5 @@ pub fn run() -> i32 {
             photons,
             repeats,
         }) => bench::trace(scene.as_deref(), photons, repeats),
-    };
-    match result {
-        Ok(()) => 0,
-        Err(Failure::Input(message)) => {
-            eprintln!("detp: {message}");
-            2
-        }
-        Err(Failure::Internal(message)) => {
-            eprintln!("detp: internal error: {message}");
-            1
-        }
     }
 }

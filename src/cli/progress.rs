@@ -1,20 +1,40 @@
-//! Progress bars on stderr, drawn only when stderr is a terminal.
+//! Progress bars on stderr, drawn only when stderr is a terminal. While `detp batch` runs,
+//! every bar joins its display under the overall bar.
 
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
+use std::sync::OnceLock;
+
+static SHARED: OnceLock<MultiProgress> = OnceLock::new();
+
+/// The display every later bar joins (set once, by `detp batch`).
+pub fn shared() -> &'static MultiProgress {
+    SHARED.get_or_init(|| {
+        let target = if std::io::stderr().is_terminal() {
+            ProgressDrawTarget::stderr()
+        } else {
+            ProgressDrawTarget::hidden()
+        };
+        MultiProgress::with_draw_target(target)
+    })
+}
 
 /// A bar counting `total` items of `unit` (e.g. "photons").
 pub fn bar(total: u64, unit: &str) -> ProgressBar {
-    let target = if std::io::stderr().is_terminal() {
-        ProgressDrawTarget::stderr()
-    } else {
-        ProgressDrawTarget::hidden()
-    };
-    let bar = ProgressBar::with_draw_target(Some(total), target);
     let template = format!(
         "{{prefix}} [{{bar:40}}] {{human_pos}}/{{human_len}} {unit} ({{per_sec}}, eta {{eta}})"
     );
-    if let Ok(style) = ProgressStyle::with_template(&template) {
+    styled(total, &template)
+}
+
+/// A bar with an indicatif template.
+pub fn styled(total: u64, template: &str) -> ProgressBar {
+    let bar = match SHARED.get() {
+        Some(multi) => multi.add(ProgressBar::new(total)),
+        None if std::io::stderr().is_terminal() => ProgressBar::new(total),
+        None => ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::hidden()),
+    };
+    if let Ok(style) = ProgressStyle::with_template(template) {
         bar.set_style(style.progress_chars("=> "));
     }
     bar

@@ -10,6 +10,7 @@
 //! channel. The light is lowered 0.5 mm below the ceiling so the two are not coplanar.
 
 use crate::output::gltf_writer::{CameraData, GltfDocument, MaterialData, MeshData};
+use crate::scene::Projection;
 use glam::{Mat3, Vec3};
 
 /// Reflectance at 400, 404, …, 700 nm (76 samples).
@@ -222,6 +223,7 @@ fn quads_mesh(name: &str, quads: &[[[f32; 3]; 4]], material: usize, facing: Faci
         normals: None,
         indices,
         material,
+        ..MeshData::default()
     }
 }
 
@@ -236,6 +238,7 @@ pub fn cornell_box() -> GltfDocument {
         base_color: base_color.clamp(Vec3::ZERO, Vec3::ONE),
         emission,
         double_sided: false,
+        ..MaterialData::default()
     };
     let inside = Facing::Towards(Vec3::new(0.278, 0.274, 0.280));
     let mut doc = GltfDocument {
@@ -279,8 +282,10 @@ pub fn cornell_box() -> GltfDocument {
         position: Vec3::new(0.278, 0.273, -0.800),
         forward: Vec3::Z,
         up: Vec3::Y,
-        yfov: 2.0 * (12.5f32 / 35.0).atan(),
-        aspect: 1.0,
+        projection: Projection::Perspective {
+            yfov: 2.0 * (12.5f32 / 35.0).atan(),
+            aspect: Some(1.0),
+        },
     });
     doc
 }

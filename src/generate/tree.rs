@@ -10,6 +10,7 @@ use crate::output::gltf_writer::{
     CameraData, GltfDocument, LightData, MaterialData, MeshData, PunctualLight,
 };
 use crate::photon::PhotonRng;
+use crate::scene::Projection;
 use glam::{Quat, Vec3};
 use std::f32::consts::PI;
 
@@ -126,6 +127,7 @@ pub fn tree_scene(settings: &TreeSettings) -> Option<GltfDocument> {
         normals: None,
         indices: Vec::new(),
         material: 0,
+        ..MeshData::default()
     };
     for j in 0..=n {
         for i in 0..=n {
@@ -164,6 +166,7 @@ pub fn tree_scene(settings: &TreeSettings) -> Option<GltfDocument> {
         normals: None,
         indices: Vec::new(),
         material: 1,
+        ..MeshData::default()
     };
     for b in &branches {
         let axis = (b.end - b.start).normalize();
@@ -195,6 +198,7 @@ pub fn tree_scene(settings: &TreeSettings) -> Option<GltfDocument> {
         normals: None,
         indices: Vec::new(),
         material: 2,
+        ..MeshData::default()
     };
     for _ in 0..budget.leaves {
         let b = &branches[tips[(rng.uniform() * tips.len() as f32) as usize % tips.len()]];
@@ -237,18 +241,21 @@ pub fn tree_scene(settings: &TreeSettings) -> Option<GltfDocument> {
                 base_color: Vec3::new(0.30, 0.25, 0.18),
                 emission: Vec3::ZERO,
                 double_sided: false,
+                ..MaterialData::default()
             },
             MaterialData {
                 name: "bark".into(),
                 base_color: Vec3::new(0.25, 0.17, 0.10),
                 emission: Vec3::ZERO,
                 double_sided: false,
+                ..MaterialData::default()
             },
             MaterialData {
                 name: "leaves".into(),
                 base_color: Vec3::new(0.12, 0.42, 0.10),
                 emission: Vec3::ZERO,
                 double_sided: true,
+                ..MaterialData::default()
             },
         ],
         lights: vec![PunctualLight {
@@ -264,13 +271,16 @@ pub fn tree_scene(settings: &TreeSettings) -> Option<GltfDocument> {
             position: Vec3::new(0.0, 3.5, 13.0),
             forward: Vec3::new(0.0, -0.12, -1.0).normalize(),
             up: Vec3::Y,
-            yfov: 0.75,
-            aspect: 1.5,
+            projection: Projection::Perspective {
+                yfov: 0.75,
+                aspect: Some(1.5),
+            },
         }],
         source_note: format!(
             "detp scene tree --triangles {} --seed {}",
             settings.triangles, settings.seed
         ),
+        ..GltfDocument::default()
     };
     Some(doc)
 }

@@ -1,26 +1,42 @@
-//! A small glTF 2.0 writer for triangle meshes with Lambertian materials, punctual lights
-//! and perspective cameras, as `.glb` or as `.gltf` with the buffer embedded in base64.
+//! A small glTF 2.0 writer for triangle meshes with Lambertian (or unlit) materials, extra
+//! float vertex attributes, punctual lights and cameras, as `.glb` or as `.gltf` with the
+//! buffer embedded in base64. It writes what it is given and decides nothing about light.
 
+use crate::scene::Projection;
 use base64::Engine;
-use glam::{Quat, Vec3};
+use glam::{DVec3, Quat, Vec3};
 use serde_json::{json, Value};
 use std::path::Path;
 
+#[derive(Default)]
 pub struct MeshData {
     pub name: String,
     pub positions: Vec<Vec3>,
     pub normals: Option<Vec<Vec3>>,
+    /// Further per-vertex float VEC3 attributes (`COLOR_0`, `_IRRADIANCE`, …).
+    pub attributes: Vec<VertexAttribute>,
     pub indices: Vec<u32>,
     /// Index into `GltfDocument::materials`.
     pub material: usize,
 }
 
+/// A float VEC3 vertex attribute, with `extras` on its accessor (units, scaling).
+pub struct VertexAttribute {
+    pub name: String,
+    pub values: Vec<Vec3>,
+    pub extras: Option<Value>,
+}
+
+#[derive(Default)]
 pub struct MaterialData {
     pub name: String,
     pub base_color: Vec3,
     /// Emitted radiance (W/(m²·sr)); written as emissiveFactor × emissive strength.
     pub emission: Vec3,
     pub double_sided: bool,
+    /// `KHR_materials_unlit`: viewers show base colour × `COLOR_0` without their own lights.
+    pub unlit: bool,
+    pub extras: Option<Value>,
 }
 
 pub enum LightData {
@@ -45,12 +61,14 @@ pub struct CameraData {
     pub position: Vec3,
     pub forward: Vec3,
     pub up: Vec3,
-    pub yfov: f32,
-    pub aspect: f32,
+    pub projection: Projection,
 }
 
 #[derive(Default)]
 pub struct GltfDocument {
+    /// World position of the frame the meshes, lights and cameras are given in: the
+    /// translation of one root node above them all (f64, so far-away scenes keep precision).
+    pub origin: DVec3,
     pub meshes: Vec<MeshData>,
     pub materials: Vec<MaterialData>,
     pub lights: Vec<PunctualLight>,
@@ -113,6 +131,16 @@ impl GltfDocument {
                 accessors.push(json!({"bufferView": view, "componentType": 5126, "count": normals.len(), "type": "VEC3"}));
                 attributes["NORMAL"] = json!(accessors.len() - 1);
             }
+            for attribute in &mesh.attributes {
+                let view = push_view(&mut bin, floats(&attribute.values), 34962);
+                let mut accessor = json!({"bufferView": view, "componentType": 5126,
+                    "count": attribute.values.len(), "type": "VEC3"});
+                if let Some(extras) = &attribute.extras {
+                    accessor["extras"] = extras.clone();
+                }
+                accessors.push(accessor);
+                attributes[attribute.name.as_str()] = json!(accessors.len() - 1);
+            }
             let view = push_view(
                 &mut bin,
                 mesh.indices.iter().flat_map(|i| i.to_le_bytes()).collect(),
@@ -132,11 +160,21 @@ impl GltfDocument {
                     "pbrMetallicRoughness": {"baseColorFactor": [m.base_color.x, m.base_color.y, m.base_color.z, 1.0],
                         "metallicFactor": 0.0, "roughnessFactor": 1.0}});
                 let peak = m.emission.max_element();
+                let mut extensions = serde_json::Map::new();
                 if peak > 0.0 {
                     v["emissiveFactor"] = json!((m.emission / peak.max(1.0)).to_array());
                     if peak > 1.0 {
-                        v["extensions"] = json!({"KHR_materials_emissive_strength": {"emissiveStrength": peak}});
+                        extensions.insert("KHR_materials_emissive_strength".into(), json!({"emissiveStrength": peak}));
                     }
+                }
+                if m.unlit {
+                    extensions.insert("KHR_materials_unlit".into(), json!({}));
+                }
+                if !extensions.is_empty() {
+                    v["extensions"] = Value::Object(extensions);
+                }
+                if let Some(extras) = &m.extras {
+                    v["extras"] = extras.clone();
                 }
                 v
             })
@@ -165,8 +203,19 @@ impl GltfDocument {
         }
         let mut cameras = Vec::new();
         for (i, camera) in self.cameras.iter().enumerate() {
-            cameras.push(json!({"name": camera.name, "type": "perspective",
-                "perspective": {"yfov": camera.yfov, "aspectRatio": camera.aspect, "znear": 0.01}}));
+            cameras.push(match camera.projection {
+                Projection::Perspective { yfov, aspect } => {
+                    let mut p = json!({"yfov": yfov, "znear": 0.01});
+                    if let Some(aspect) = aspect {
+                        p["aspectRatio"] = json!(aspect);
+                    }
+                    json!({"name": camera.name, "type": "perspective", "perspective": p})
+                }
+                Projection::Orthographic { xmag, ymag } => {
+                    json!({"name": camera.name, "type": "orthographic",
+                        "orthographic": {"xmag": xmag, "ymag": ymag, "znear": 0.0, "zfar": 1e9}})
+                }
+            });
             let rotation = orientation(camera.forward, Some(camera.up));
             nodes.push(
                 json!({"name": camera.name, "translation": camera.position.to_array(),
@@ -176,12 +225,17 @@ impl GltfDocument {
         while bin.len() % 4 != 0 {
             bin.push(0);
         }
+        let mut roots: Vec<usize> = (0..nodes.len()).collect();
+        if self.origin != DVec3::ZERO {
+            nodes.push(json!({"name": "scene frame", "translation": self.origin.to_array(), "children": roots}));
+            roots = vec![nodes.len() - 1];
+        }
         let mut extensions_used = Vec::new();
         let mut root = json!({
             "asset": {"version": "2.0", "generator": concat!("detp ", env!("CARGO_PKG_VERSION")),
                 "extras": {"source": self.source_note, "units": "metres; light intensity W/sr (point, spot), W/m^2 (directional); emission W/(m^2 sr)"}},
             "scene": 0,
-            "scenes": [{"nodes": (0..nodes.len()).collect::<Vec<_>>()}],
+            "scenes": [{"nodes": roots}],
             "nodes": nodes,
             "meshes": meshes,
             "materials": materials,
@@ -199,6 +253,9 @@ impl GltfDocument {
             .any(|m| m.emission.max_element() > 1.0)
         {
             extensions_used.push("KHR_materials_emissive_strength");
+        }
+        if self.materials.iter().any(|m| m.unlit) {
+            extensions_used.push("KHR_materials_unlit");
         }
         if !cameras.is_empty() {
             root["cameras"] = json!(cameras);

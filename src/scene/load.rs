@@ -312,6 +312,7 @@ fn read_camera(camera: &gltf::Camera, world: &DMat4, report: &mut LoadReport) ->
         return None;
     }
     Some(Camera {
+        index: camera.index(),
         name: camera
             .name()
             .map_or_else(|| format!("camera {}", camera.index()), String::from),
@@ -544,7 +545,7 @@ fn finish(
     gathered: Gathered,
     materials: Vec<Material>,
     lights: Vec<(Light, DMat4)>,
-    cameras: Vec<(Camera, DMat4)>,
+    mut cameras: Vec<(Camera, DMat4)>,
     mut report: LoadReport,
 ) -> Scene {
     let Gathered {
@@ -632,6 +633,9 @@ fn finish(
             light
         })
         .collect();
+    // In the file's camera order (nodes are visited depth first from a stack), so that a
+    // camera's index is the one glTF gives it.
+    cameras.sort_by_key(|(camera, _): &(Camera, DMat4)| camera.index);
     let cameras = cameras
         .into_iter()
         .map(|(mut camera, world)| {

@@ -10,6 +10,7 @@
 
 mod buffers;
 mod load;
+mod refine;
 
 pub use load::{load, load_bytes, LoadOptions};
 
@@ -90,6 +91,8 @@ pub enum Projection {
 /// A glTF camera placed by its node, in the scene's frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Camera {
+    /// Index in the file's `cameras` (a camera placed by two nodes appears twice).
+    pub index: usize,
     pub name: String,
     pub position: Vec3,
     /// Unit view direction (the node's -Z) and up (the node's +Y).

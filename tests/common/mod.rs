@@ -2,6 +2,8 @@
 //! loaded back through the public loader.
 #![allow(dead_code)]
 
+pub mod exr_reader;
+
 use detp::embree::{Device, TriangleScene};
 use detp::output::gltf_writer::{GltfDocument, LightData, MaterialData, MeshData, PunctualLight};
 use detp::scene::{load, LoadOptions, Scene};
@@ -50,6 +52,7 @@ pub fn square(name: &str, height: f32, side: f32, material: usize, up_sign: f32)
         normals: None,
         indices,
         material,
+        ..MeshData::default()
     }
 }
 
@@ -59,6 +62,7 @@ pub fn material(name: &str, albedo: f32) -> MaterialData {
         base_color: Vec3::splat(albedo),
         emission: Vec3::ZERO,
         double_sided: false,
+        ..MaterialData::default()
     }
 }
 
@@ -109,6 +113,7 @@ pub fn inward_face(centre: Vec3, u: Vec3, v: Vec3, material: usize) -> MeshData 
         normals: None,
         indices,
         material,
+        ..MeshData::default()
     }
 }
 

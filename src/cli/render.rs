@@ -1,0 +1,232 @@
+//! `detp render`: a picture of the scene lit by DETP, as EXR (linear radiance) with an
+//! optional PNG preview.
+
+use super::commands::{build_bvh, load_scene};
+use super::irradiance::{estimate, write_stats, Estimation, PhaseClock};
+use super::{check_memory, Failure};
+use detp::output::image::{self, Precision};
+use detp::render::{self, View, VisibleVertices};
+use detp::scene::{Projection, Scene};
+use serde_json::json;
+use std::path::PathBuf;
+
+pub struct RenderArgs {
+    pub scene: PathBuf,
+    pub camera: Option<String>,
+    pub width: Option<u32>,
+    pub height: Option<u32>,
+    pub at_pixels: bool,
+    /// Cut triangles to this edge length (m, or % of the diagonal) before taking vertices.
+    pub refine: Option<detp::detp::points::Radius>,
+    pub out: PathBuf,
+    pub precision: Precision,
+    pub preview: Option<PathBuf>,
+    pub exposure: Option<f32>,
+    pub stats: Option<PathBuf>,
+    pub estimation: Estimation,
+    pub allow_external_files: bool,
+}
+
+/// Largest width or height accepted.
+const MAX_SIDE: u32 = 16384;
+/// Bytes per pixel while rendering: hit, point, irradiance, radiance.
+const BYTES_PER_PIXEL: f64 = 160.0;
+
+/// The view `--camera` names (index or name), else the scene's first camera, else one
+/// framing the bounds; with the image size from the flags and the camera's aspect ratio.
+fn choose_view(args: &RenderArgs, scene: &Scene) -> Result<View, Failure> {
+    let camera = match &args.camera {
+        None => scene.cameras.first(),
+        Some(wanted) => {
+            let found = match wanted.parse::<usize>() {
+                Ok(i) => scene.cameras.iter().find(|c| c.index == i),
+                Err(_) => scene.cameras.iter().find(|c| &c.name == wanted),
+            };
+            if found.is_none() {
+                let names: Vec<String> = scene
+                    .cameras
+                    .iter()
+                    .map(|c| format!("{} '{}'", c.index, c.name))
+                    .collect();
+                return Err(Failure::Input(format!(
+                    "{}: no camera '{wanted}'; the scene has {}",
+                    args.scene.display(),
+                    if names.is_empty() {
+                        "none (leave --camera out for an automatic one)".to_string()
+                    } else {
+                        names.join(", ")
+                    }
+                )));
+            }
+            found
+        }
+    };
+    let aspect = match camera.map(|c| c.projection) {
+        Some(Projection::Perspective {
+            aspect: Some(a), ..
+        }) if a > 0.0 => a,
+        Some(Projection::Orthographic { xmag, ymag }) if xmag != 0.0 && ymag != 0.0 => {
+            (xmag / ymag).abs()
+        }
+        _ => 1.0,
+    };
+    let (width, height) = match (args.width, args.height) {
+        (Some(w), Some(h)) => (w, h),
+        (Some(w), None) => (w, (w as f32 / aspect).round().max(1.0) as u32),
+        (None, Some(h)) => ((h as f32 * aspect).round().max(1.0) as u32, h),
+        (None, None) => (512, (512.0 / aspect).round().max(1.0) as u32),
+    };
+    if !(1..=MAX_SIDE).contains(&width) || !(1..=MAX_SIDE).contains(&height) {
+        return Err(Failure::Input(format!(
+            "the image would be {width} × {height} pixels; each side must be 1 to {MAX_SIDE}"
+        )));
+    }
+    Ok(match camera {
+        Some(c) => View::from_camera(c, width, height),
+        None => View::framing(scene, width, height),
+    })
+}
+
+pub fn run(args: &RenderArgs) -> Result<(), Failure> {
+    if args.at_pixels && args.refine.is_some() {
+        return Err(Failure::Input(
+            "--refine cuts the mesh for vertex values; --at-pixels estimates at the hit points and needs none"
+                .into(),
+        ));
+    }
+    let mut phases = PhaseClock::start();
+    let scene = load_scene(&args.scene, args.allow_external_files)?;
+    let view = choose_view(args, &scene)?;
+    let pixels = u64::from(view.width) * u64::from(view.height);
+    check_memory(
+        &format!("a {} × {} picture", view.width, view.height),
+        pixels as f64 * BYTES_PER_PIXEL,
+        args.estimation.memory_limit,
+        "lower --width and --height",
+    )?;
+    let bvh = build_bvh(&scene)?;
+    // Vertex values come from the refined mesh when asked, so primary rays must find its
+    // triangles; photons are traced in the scene itself either way.
+    let refined = match args.refine {
+        Some(length) => Some(super::irradiance::refine(
+            &scene,
+            &args.scene,
+            length,
+            args.estimation.memory_limit,
+        )?),
+        None => None,
+    };
+    let mesh = refined.as_ref().unwrap_or(&scene);
+    let mesh_bvh = match &refined {
+        Some(r) => Some(build_bvh(r)?),
+        None => None,
+    };
+    phases.lap("load_seconds");
+
+    let hits = render::primary_hits(mesh, mesh_bvh.as_ref().unwrap_or(&bvh), &view);
+    let covered = hits.iter().flatten().count();
+    if covered == 0 {
+        eprintln!(
+            "detp: warning: camera '{}' sees none of {}",
+            view.name,
+            args.scene.display()
+        );
+    }
+    phases.lap("primary_rays_seconds");
+
+    let radiance = if args.at_pixels {
+        let (points, of_pixel) = render::hit_points(mesh, &hits);
+        let e = estimate(
+            &args.scene,
+            &scene,
+            &bvh,
+            &points,
+            &args.estimation,
+            &mut phases,
+        )?;
+        (
+            render::radiance_at_hits(mesh, &hits, &of_pixel, &e.irradiance),
+            e,
+            points.len(),
+        )
+    } else {
+        let visible = VisibleVertices::of(mesh, &hits);
+        let e = estimate(
+            &args.scene,
+            &scene,
+            &bvh,
+            &visible.points,
+            &args.estimation,
+            &mut phases,
+        )?;
+        (
+            visible.radiance(mesh, &hits, &e.irradiance),
+            e,
+            visible.points.len(),
+        )
+    };
+    let (radiance, estimate, points) = radiance;
+    phases.lap("shading_seconds");
+
+    let comment = format!(
+        "linear radiance W/(m^2 sr), Rec. 709 primaries; {} from camera '{}'; irradiance by {} at {}, d = {} m",
+        args.scene.display(),
+        view.name,
+        estimate.method,
+        if args.at_pixels { "each pixel's hit point" } else { "vertices, interpolated" },
+        estimate.radius
+    );
+    image::write_exr(
+        &args.out,
+        view.width,
+        view.height,
+        &radiance,
+        args.precision,
+        &comment,
+    )
+    .map_err(|e| Failure::Input(format!("{}: cannot write ({e})", args.out.display())))?;
+    let exposure = args
+        .exposure
+        .unwrap_or_else(|| image::auto_exposure(&radiance));
+    if let Some(path) = &args.preview {
+        image::write_png_preview(path, view.width, view.height, &radiance, exposure)
+            .map_err(|e| Failure::Input(format!("{}: cannot write ({e})", path.display())))?;
+    }
+    phases.lap("write_seconds");
+
+    let preview = match &args.preview {
+        Some(p) => format!(" and {} (exposure {exposure:.4} sr·m²/W)", p.display()),
+        None => String::new(),
+    };
+    println!(
+        "{} × {} pixels from camera '{}', {covered} on the scene; irradiance by {} at {points} {}, d = {:.5} m; wrote {}{preview}",
+        view.width,
+        view.height,
+        view.name,
+        estimate.method,
+        if args.at_pixels { "hit points" } else { "vertices" },
+        estimate.radius,
+        args.out.display(),
+    );
+    if let Some(path) = &args.stats {
+        let mut stats = estimate.stats;
+        stats.insert("scene".into(), json!(args.scene.display().to_string()));
+        stats.insert("camera".into(), json!(view.name));
+        stats.insert("width".into(), json!(view.width));
+        stats.insert("height".into(), json!(view.height));
+        stats.insert("pixels_on_scene".into(), json!(covered));
+        stats.insert(
+            "irradiance_at".into(),
+            json!(if args.at_pixels {
+                "hit points"
+            } else {
+                "vertices"
+            }),
+        );
+        stats.insert("points".into(), json!(points));
+        stats.insert("preview_exposure".into(), json!(exposure));
+        stats.insert("phases".into(), serde_json::Value::Object(phases.seconds));
+        write_stats(path, &stats)?;
+    }
+    Ok(())
+}
