@@ -4,28 +4,10 @@
 
 mod common;
 
-use common::{load_scene, material, point_light, square, write};
+use common::{detp, detp_ok, load_scene, material, point_light, square, write};
 use detp::output::gltf_writer::{GltfDocument, MaterialData, MeshData};
 use glam::{DVec3, Vec3};
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn detp(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_detp"))
-        .args(args)
-        .output()
-        .expect("run detp")
-}
-
-fn ok(args: &[&str]) -> Output {
-    let out = detp(args);
-    assert!(
-        out.status.success(),
-        "detp {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
 
 /// A grey floor, a red wall and a dim emissive tile under a point light, far from the origin
 /// when `offset` is large.
@@ -146,7 +128,7 @@ fn the_lit_glb_carries_the_irradiance_and_radiosity_of_every_vertex() {
     let scene = room(dir.path(), Vec3::ZERO);
     let glb = dir.path().join("lit.glb");
     let csv = dir.path().join("lit.csv");
-    ok(&[
+    detp_ok(&[
         "irradiance",
         &scene,
         "--vertices",
@@ -219,7 +201,7 @@ fn the_lit_glb_carries_the_irradiance_and_radiosity_of_every_vertex() {
     // The exposure puts the 99th percentile of the lit surfaces at 1: few values clip.
     assert!(clipped < vertices.len() * 3 / 10, "{clipped} clipped");
     // detp reads its own output back (unlit is used, not required).
-    ok(&["info", glb.to_str().unwrap()]);
+    detp_ok(&["info", glb.to_str().unwrap()]);
 }
 
 #[test]
@@ -229,7 +211,7 @@ fn a_scene_far_from_the_origin_keeps_its_place_through_a_root_translation() {
     let scene = room(dir.path(), offset);
     let glb = dir.path().join("far.glb");
     let csv = dir.path().join("far.csv");
-    ok(&[
+    detp_ok(&[
         "irradiance",
         &scene,
         "--vertices",
@@ -354,7 +336,7 @@ fn refined_vertices_share_the_photons_of_the_scene_as_it_is() {
         plain.to_str().unwrap(),
     ];
     a.extend(flags);
-    ok(&a);
+    detp_ok(&a);
     let mut b = vec![
         "irradiance",
         scene.as_str(),
@@ -367,7 +349,7 @@ fn refined_vertices_share_the_photons_of_the_scene_as_it_is() {
         fine_glb.to_str().unwrap(),
     ];
     b.extend(flags);
-    ok(&b);
+    detp_ok(&b);
     let (plain, fine) = (csv_rows(&plain), csv_rows(&fine));
     assert_eq!(fine.len(), 107);
     // The original vertices come first and see exactly the same photons.

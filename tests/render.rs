@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{exr_reader, material, square, write};
+use common::{detp, detp_ok, exr_reader, material, square, write};
 use detp::output::gltf_writer::{
     CameraData, GltfDocument, LightData, MaterialData, MeshData, PunctualLight,
 };
@@ -13,24 +13,6 @@ use detp::scene::Projection;
 use glam::Vec3;
 use std::f32::consts::PI;
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn detp(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_detp"))
-        .args(args)
-        .output()
-        .expect("run detp")
-}
-
-fn ok(args: &[&str]) -> Output {
-    let out = detp(args);
-    assert!(
-        out.status.success(),
-        "detp {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
 
 fn read_exr(path: &Path) -> exr_reader::ExrImage {
     exr_reader::read(&std::fs::read(path).expect("EXR written"))
@@ -115,7 +97,7 @@ fn an_emitter_appears_exactly_where_the_camera_projects_it() {
             emissive_square_scene(dir.path(), false, vec![camera_above("top", orthographic)]);
         let out = dir.path().join("lamp.exr");
         let n = 40;
-        ok(&[
+        detp_ok(&[
             "render",
             &scene,
             "--width",
@@ -163,7 +145,7 @@ fn a_single_sided_emitter_is_dark_from_behind_and_a_double_sided_one_is_not() {
             vec![camera_above("top", true), camera_below("bottom")],
         );
         let out = dir.path().join("below.exr");
-        ok(&[
+        detp_ok(&[
             "render",
             &scene,
             "--camera",
@@ -185,7 +167,7 @@ fn a_single_sided_emitter_is_dark_from_behind_and_a_double_sided_one_is_not() {
         let centre = rgb(&image, 10 * 20 + 10);
         assert_eq!(centre, if double_sided { LE } else { [0.0; 3] });
         // By index, camera 0 is "top", which sees the front.
-        ok(&[
+        detp_ok(&[
             "render",
             &scene,
             "--camera",
@@ -206,7 +188,7 @@ fn half_floats_hold_the_same_values() {
     let dir = tempfile::tempdir().unwrap();
     let scene = emissive_square_scene(dir.path(), false, vec![camera_above("top", true)]);
     let out = dir.path().join("half.exr");
-    ok(&[
+    detp_ok(&[
         "render",
         &scene,
         "--width",
@@ -229,7 +211,7 @@ fn without_a_camera_the_picture_frames_the_scene() {
     let dir = tempfile::tempdir().unwrap();
     let scene = emissive_square_scene(dir.path(), false, Vec::new());
     let out = dir.path().join("auto.exr");
-    ok(&[
+    detp_ok(&[
         "render",
         &scene,
         "--width",
@@ -338,7 +320,7 @@ fn at_pixels_the_plane_under_a_sun_has_its_analytic_radiance() {
     let scene = sun_plane_scene(dir.path());
     let out = dir.path().join("sun.exr");
     let stats = dir.path().join("sun.json");
-    ok(&[
+    detp_ok(&[
         "render",
         &scene,
         "--at-pixels",
@@ -464,7 +446,7 @@ fn vertex_irradiance_is_interpolated_over_each_triangle() {
         csv.to_str().unwrap(),
     ];
     args.extend(common_flags);
-    ok(&args);
+    detp_ok(&args);
     let out = dir.path().join("grid.exr");
     let mut args = vec![
         "render",
@@ -475,7 +457,7 @@ fn vertex_irradiance_is_interpolated_over_each_triangle() {
         out.to_str().unwrap(),
     ];
     args.extend(common_flags);
-    ok(&args);
+    detp_ok(&args);
 
     // Vertex irradiance as `detp irradiance` wrote it, matched to the grid by position.
     let text = std::fs::read_to_string(&csv).unwrap();
@@ -551,7 +533,7 @@ fn the_png_preview_is_the_stated_tone_map_of_the_exr() {
         if let Some(x) = exposure {
             args.extend(["--exposure", x]);
         }
-        ok(&args);
+        detp_ok(&args);
         let image = read_exr(&exr);
         let decoder = png::Decoder::new(std::io::BufReader::new(
             std::fs::File::open(&png_path).unwrap(),
@@ -624,7 +606,7 @@ fn the_same_seed_gives_the_same_picture_at_any_thread_count() {
             if at_pixels {
                 args.push("--at-pixels");
             }
-            ok(&args);
+            detp_ok(&args);
             pictures.push(std::fs::read(&out).unwrap());
         }
     }

@@ -137,13 +137,17 @@ pub struct IrradianceArgs {
 /// index entry, irradiance and error).
 const BYTES_PER_REFINED_VERTEX: f64 = 160.0;
 
-/// The scene with triangles cut to edges of at most `length`, after a memory check.
+/// The scene with triangles cut to edges of at most `length` (after a memory check), or
+/// None when no refinement is asked for.
 pub fn refine(
     scene: &detp::scene::Scene,
     scene_path: &Path,
-    length: Radius,
+    length: Option<Radius>,
     memory_limit: u64,
-) -> Result<detp::scene::Scene, Failure> {
+) -> Result<Option<detp::scene::Scene>, Failure> {
+    let Some(length) = length else {
+        return Ok(None);
+    };
     let metres = match length {
         Radius::Absolute(m) => m,
         Radius::Relative(f) => f * scene.bounds.diagonal(),
@@ -161,7 +165,7 @@ pub fn refine(
         memory_limit,
         "give a longer --refine length",
     )?;
-    Ok(scene.refined(metres))
+    Ok(Some(scene.refined(metres)))
 }
 
 /// Peak resident memory of this process so far (Linux `VmHWM`), in bytes.
@@ -221,15 +225,12 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
     phases.lap("load_seconds");
     // Photons are traced in the scene as loaded; a refined copy only supplies the points
     // and the mesh the lit glTF carries.
-    let refined = match args.refine {
-        Some(length) => Some(refine(
-            &scene,
-            &args.scene,
-            length,
-            args.estimation.memory_limit,
-        )?),
-        None => None,
-    };
+    let refined = refine(
+        &scene,
+        &args.scene,
+        args.refine,
+        args.estimation.memory_limit,
+    )?;
     let mesh = refined.as_ref().unwrap_or(&scene);
     let pts = args.points.load(mesh, args.estimation.seed)?;
     phases.lap("points_seconds");

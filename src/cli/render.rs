@@ -107,15 +107,12 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
     let bvh = build_bvh(&scene)?;
     // Vertex values come from the refined mesh when asked, so primary rays must find its
     // triangles; photons are traced in the scene itself either way.
-    let refined = match args.refine {
-        Some(length) => Some(super::irradiance::refine(
-            &scene,
-            &args.scene,
-            length,
-            args.estimation.memory_limit,
-        )?),
-        None => None,
-    };
+    let refined = super::irradiance::refine(
+        &scene,
+        &args.scene,
+        args.refine,
+        args.estimation.memory_limit,
+    )?;
     let mesh = refined.as_ref().unwrap_or(&scene);
     let mesh_bvh = match &refined {
         Some(r) => Some(build_bvh(r)?),

@@ -9,6 +9,26 @@ use detp::output::gltf_writer::{GltfDocument, LightData, MaterialData, MeshData,
 use detp::scene::{load, LoadOptions, Scene};
 use glam::Vec3;
 use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// Runs the `detp` binary with `args`.
+pub fn detp(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_detp"))
+        .args(args)
+        .output()
+        .expect("run detp")
+}
+
+/// Runs `detp` and fails the test, with its stderr, unless it succeeds.
+pub fn detp_ok(args: &[&str]) -> Output {
+    let out = detp(args);
+    assert!(
+        out.status.success(),
+        "detp {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
 
 /// The committed Cornell box.
 pub fn cornell_path() -> PathBuf {
