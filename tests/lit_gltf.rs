@@ -356,3 +356,121 @@ fn refined_vertices_share_the_photons_of_the_scene_as_it_is() {
     assert_eq!(&fine[..plain.len()], &plain[..]);
     assert_eq!(lit_vertices(&std::fs::read(&fine_glb).unwrap()).len(), 107);
 }
+
+#[test]
+fn a_double_sided_surface_shows_each_side_its_own_light() {
+    let dir = tempfile::tempdir().unwrap();
+    // A double-sided square between a bright light above and a dim one below.
+    let mut leaf = material("leaf", 0.5);
+    leaf.double_sided = true;
+    let doc = GltfDocument {
+        meshes: vec![square("leaf", 0.0, 1.0, 0, 1.0)],
+        materials: vec![leaf],
+        lights: vec![
+            point_light(Vec3::new(0.1, 0.6, 0.0), 2.0),
+            point_light(Vec3::new(-0.1, -0.6, 0.1), 0.5),
+        ],
+        ..GltfDocument::default()
+    };
+    let scene = write(dir.path(), "leaf.gltf", &doc).display().to_string();
+    let glb = dir.path().join("leaf.glb");
+    let flags = [
+        "--photons",
+        "1e5",
+        "--radius",
+        "0.1",
+        "--method",
+        "disc-embree",
+    ];
+    let mut args = vec![
+        "irradiance",
+        scene.as_str(),
+        "--vertices",
+        "--out",
+        glb.to_str().unwrap(),
+    ];
+    args.extend(flags);
+    detp_ok(&args);
+
+    // The back side independently: the same vertices as --points with flipped normals.
+    let model = load_scene(Path::new(&scene));
+    let mut points = String::from("x,y,z,nx,ny,nz\n");
+    for (p, n) in model.positions.iter().zip(&model.normals) {
+        let w = p.as_dvec3() + model.origin;
+        points.push_str(&format!(
+            "{},{},{},{},{},{}\n",
+            w.x, w.y, w.z, -n.x, -n.y, -n.z
+        ));
+    }
+    let points_file = dir.path().join("back-points.csv");
+    std::fs::write(&points_file, points).unwrap();
+    let back_csv = dir.path().join("back.csv");
+    let mut args = vec![
+        "irradiance",
+        scene.as_str(),
+        "--points",
+        points_file.to_str().unwrap(),
+        "--out",
+        back_csv.to_str().unwrap(),
+    ];
+    args.extend(flags);
+    detp_ok(&args);
+    let back_rows = csv_rows(&back_csv);
+
+    let bytes = std::fs::read(&glb).unwrap();
+    let json = glb_json(&bytes);
+    let names: Vec<&str> = json["meshes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["leaf", "leaf (back)"]);
+    assert_eq!(
+        json["materials"][0]["doubleSided"], false,
+        "each face is drawn from its side"
+    );
+    let gltf = gltf::Gltf::from_slice(&bytes).unwrap();
+    let blob = gltf.blob.as_deref().unwrap();
+    let mut means = Vec::new();
+    for (mesh, back) in gltf.meshes().zip([false, true]) {
+        let primitive = mesh.primitives().next().unwrap();
+        let reader = primitive.reader(|_| Some(blob));
+        let positions: Vec<[f32; 3]> = reader.read_positions().unwrap().collect();
+        let normals: Vec<[f32; 3]> = reader.read_normals().unwrap().collect();
+        let indices: Vec<u32> = reader.read_indices().unwrap().into_u32().collect();
+        let accessor = primitive
+            .get(&gltf::Semantic::Extras("IRRADIANCE".into()))
+            .unwrap();
+        let e: Vec<[f32; 3]> = gltf::accessor::Iter::<[f32; 3]>::new(accessor, |_| Some(blob))
+            .unwrap()
+            .collect();
+        // Winding and normals face the side the values belong to.
+        for t in indices.chunks(3) {
+            let [a, b, c] = [0, 1, 2].map(|k| Vec3::from(positions[t[k] as usize]));
+            let facing = (b - a).cross(c - a).y.signum();
+            assert_eq!(facing, if back { -1.0 } else { 1.0 });
+        }
+        assert!(normals
+            .iter()
+            .all(|n| n[1] == if back { -1.0 } else { 1.0 }));
+        if back {
+            for (p, value) in positions.iter().zip(&e) {
+                let row = back_rows
+                    .iter()
+                    .find(|r| {
+                        (r[0] - f64::from(p[0])).abs() < 1e-6
+                            && (r[2] - f64::from(p[2])).abs() < 1e-6
+                    })
+                    .unwrap();
+                assert_eq!(
+                    value[0], row[6] as f32,
+                    "back irradiance as DETP gives it at flipped discs"
+                );
+            }
+        }
+        means.push(e.iter().map(|v| v[0]).sum::<f32>() / e.len() as f32);
+    }
+    // Four times the intensity, at the same distance, on the front.
+    assert!(means[0] > 2.0 * means[1] && means[1] > 0.0, "{means:?}");
+}

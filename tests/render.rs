@@ -614,3 +614,76 @@ fn the_same_seed_gives_the_same_picture_at_any_thread_count() {
     assert_eq!(pictures[1], pictures[3], "at pixels, 1 and 2 threads");
     assert_ne!(pictures[0], pictures[1]);
 }
+
+#[test]
+fn every_detp_method_renders_the_same_picture() {
+    let dir = tempfile::tempdir().unwrap();
+    let (scene, _, _) = grid_scene(dir.path());
+    let mut pictures = Vec::new();
+    for method in ["raw", "sphere-cache", "disc-embree", "disc-octree"] {
+        let out = dir.path().join(format!("{method}.exr"));
+        detp_ok(&[
+            "render",
+            &scene,
+            "--at-pixels",
+            "--width",
+            "24",
+            "--photons",
+            "1e5",
+            "--method",
+            method,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        pictures.push(read_exr(&out).channels);
+    }
+    assert!(pictures.iter().all(|p| p == &pictures[0]));
+    assert!(pictures[0]["R"].iter().any(|&r| r > 0.0));
+}
+
+#[test]
+fn stratified_samples_give_the_covered_fraction_of_an_edge_pixel() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = emissive_square_scene(dir.path(), false, vec![camera_above("top", true)]);
+    let out = dir.path().join("aa.exr");
+    // 20 pixels over [−1, 1]: the lamp's edges x, z = −0.25 and 0.75 halve pixels 7 and 17.
+    let coverage = |k: usize| match k {
+        7 | 17 => 0.5,
+        8..=16 => 1.0,
+        _ => 0.0,
+    };
+    for spp in ["4", "16"] {
+        detp_ok(&[
+            "render",
+            &scene,
+            "--width",
+            "20",
+            "--spp",
+            spp,
+            "--photons",
+            "1e4",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let image = read_exr(&out);
+        for j in 0..20 {
+            for i in 0..20 {
+                let f = coverage(i) * coverage(j);
+                assert_eq!(
+                    rgb(&image, j * 20 + i),
+                    LE.map(|l| l * f),
+                    "pixel ({i}, {j}) at {spp} samples"
+                );
+            }
+        }
+    }
+    let bad = detp(&[
+        "render",
+        &scene,
+        "--spp",
+        "8",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(bad.status.code(), Some(2));
+}

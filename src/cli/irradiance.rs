@@ -233,22 +233,41 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
     )?;
     let mesh = refined.as_ref().unwrap_or(&scene);
     let pts = args.points.load(mesh, args.estimation.seed)?;
+    // A lit glTF shows both faces of double-sided surfaces, so their vertices are also
+    // estimated on the back; the CSV keeps the points asked for.
+    let mut all_points = pts.clone();
+    let mut back_point = vec![u32::MAX; mesh.positions.len()];
+    if args.outputs.iter().any(|o| matches!(o, Output::LitGltf(_))) {
+        let double_sided = detp::output::lit::double_sided_vertices(mesh);
+        for (v, _) in double_sided.iter().enumerate().filter(|(_, &d)| d) {
+            back_point[v] = all_points.len() as u32;
+            all_points.positions.push(pts.positions[v]);
+            all_points.normals.push(-pts.normals[v]);
+            all_points.world.push(pts.world[v]);
+        }
+    }
     phases.lap("points_seconds");
     let estimate = estimate(
         &args.scene,
         &scene,
         &bvh,
-        &pts,
+        &all_points,
         &args.estimation,
         &mut phases,
     )?;
     let Estimate {
-        irradiance,
-        standard_error,
+        mut irradiance,
+        mut standard_error,
         method,
         radius,
         mut stats,
     } = estimate;
+    let back: Vec<DVec3> = back_point
+        .iter()
+        .map(|&p| irradiance.get(p as usize).copied().unwrap_or(DVec3::ZERO))
+        .collect();
+    irradiance.truncate(pts.len());
+    standard_error.truncate(pts.len());
 
     let mut written = Vec::new();
     for output in &args.outputs {
@@ -264,7 +283,10 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
                 path,
                 detp::output::lit::lit_document(
                     mesh,
-                    &irradiance,
+                    &detp::output::lit::VertexIrradiance {
+                        front: &irradiance,
+                        back: &back,
+                    },
                     format!(
                         "{} lit by detp irradiance --method {} --photons {} --radius {} --seed {}",
                         args.scene.display(),

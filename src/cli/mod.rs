@@ -58,8 +58,9 @@ enum Command {
         #[command(flatten)]
         load: LoadFlags,
     },
-    /// Irradiance at points by DETP (or the photon map), written as CSV:
-    /// x,y,z,nx,ny,nz,E_r,E_g,E_b with E in W/m², linear RGB.
+    /// Irradiance at points by DETP (or the photon map), written as CSV
+    /// (x,y,z,nx,ny,nz,E_r,E_g,E_b and standard errors, W/m², linear RGB) and, for
+    /// vertices, as the lit scene in glTF.
     Irradiance(IrradianceFlags),
     /// Path-traced irradiance at points with a standard error per point: the independent
     /// reference. CSV: x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b (W/m²).
@@ -69,7 +70,7 @@ enum Command {
     /// time against r = Δx/d, with the error of each run against a path-traced reference.
     Compare(CompareFlags),
     /// Render the scene lit by DETP to an EXR image of linear radiance
-    /// L = Le + albedo/π·E (W/(m²·sr)), one primary ray per pixel centre.
+    /// L = Le + albedo/π·E (W/(m²·sr)), one primary ray per pixel centre (or --spp).
     Render(RenderFlags),
     /// Run the jobs of a TOML file (scene × command × parameters × outputs), one results
     /// folder per job with its outputs and stats.json. A rerun skips the jobs whose outputs
@@ -188,7 +189,7 @@ struct IrradianceFlags {
     /// Output file, by extension (repeat for several; each written atomically):
     /// .csv — x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b (W/m²);
     /// .glb or .gltf — the scene with per-vertex irradiance _IRRADIANCE (W/m²) and
-    /// COLOR_0 = albedo·E/π × exposure (needs --vertices).
+    /// COLOR_0 = (Le + albedo·E/π) × exposure, clipped to 1 (needs --vertices).
     #[arg(long, value_name = "FILE", required = true)]
     out: Vec<PathBuf>,
     /// With --vertices: first cut every triangle so that no edge is longer than this
@@ -222,6 +223,10 @@ struct RenderFlags {
     /// instead of at the visible vertices, interpolated over each triangle.
     #[arg(long)]
     at_pixels: bool,
+    /// Samples per pixel: a perfect square k² (1, 4, 9, …, 256), on a stratified k × k grid,
+    /// averaged (box filter); with --at-pixels each sample gets its own disc.
+    #[arg(long, default_value_t = 1, value_parser = parse_square)]
+    spp: u32,
     /// Without --at-pixels: cut triangles to edges of at most this length first (metres,
     /// or % of the diagonal), so that vertex values resolve the lighting.
     #[arg(long, value_name = "LENGTH", value_parser = parse_length)]
@@ -247,6 +252,16 @@ struct RenderFlags {
     estimation: EstimationFlags,
     #[command(flatten)]
     load: LoadFlags,
+}
+
+/// `--spp`: 1, 4, 9, … 256.
+fn parse_square(text: &str) -> Result<u32, String> {
+    match text.parse::<u32>() {
+        Ok(n) if (1..=256).contains(&n) && n.isqrt() * n.isqrt() == n => Ok(n),
+        _ => Err(format!(
+            "'{text}' is not a square from 1 to 256 (1, 4, 9, 16, …): samples lie on a k × k grid"
+        )),
+    }
 }
 
 /// `--refine`: metres or a percentage of the diagonal.
@@ -653,6 +668,7 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
                 width: f.width,
                 height: f.height,
                 at_pixels: f.at_pixels,
+                samples_side: f.spp.isqrt(),
                 refine: f.refine,
                 out: f.out,
                 precision: if f.half {

@@ -16,6 +16,8 @@ pub struct RenderArgs {
     pub width: Option<u32>,
     pub height: Option<u32>,
     pub at_pixels: bool,
+    /// Samples per pixel side: k × k stratified rays per pixel.
+    pub samples_side: u32,
     /// Cut triangles to this edge length (m, or % of the diagonal) before taking vertices.
     pub refine: Option<detp::detp::points::Radius>,
     pub out: PathBuf,
@@ -29,8 +31,8 @@ pub struct RenderArgs {
 
 /// Largest width or height accepted.
 const MAX_SIDE: u32 = 16384;
-/// Bytes per pixel while rendering: hit, point, irradiance, radiance.
-const BYTES_PER_PIXEL: f64 = 160.0;
+/// Bytes per pixel sample while rendering: hit, point, disc, irradiance, radiance.
+const BYTES_PER_SAMPLE: f64 = 160.0;
 
 /// The view `--camera` names (index or name), else the scene's first camera, else one
 /// framing the bounds; with the image size from the flags and the camera's aspect ratio.
@@ -97,12 +99,16 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
     let mut phases = PhaseClock::start();
     let scene = load_scene(&args.scene, args.allow_external_files)?;
     let view = choose_view(args, &scene)?;
-    let pixels = u64::from(view.width) * u64::from(view.height);
+    let samples_per_pixel = (args.samples_side * args.samples_side) as usize;
+    let samples = u64::from(view.width) * u64::from(view.height) * samples_per_pixel as u64;
     check_memory(
-        &format!("a {} × {} picture", view.width, view.height),
-        pixels as f64 * BYTES_PER_PIXEL,
+        &format!(
+            "a {} × {} picture with {samples_per_pixel} samples per pixel",
+            view.width, view.height
+        ),
+        samples as f64 * BYTES_PER_SAMPLE,
         args.estimation.memory_limit,
-        "lower --width and --height",
+        "lower --width, --height or --spp",
     )?;
     let bvh = build_bvh(&scene)?;
     // Vertex values come from the refined mesh when asked, so primary rays must find its
@@ -120,8 +126,16 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
     };
     phases.lap("load_seconds");
 
-    let hits = render::primary_hits(mesh, mesh_bvh.as_ref().unwrap_or(&bvh), &view);
-    let covered = hits.iter().flatten().count();
+    let hits = render::primary_hits(
+        mesh,
+        mesh_bvh.as_ref().unwrap_or(&bvh),
+        &view,
+        args.samples_side,
+    );
+    let covered = hits
+        .chunks(samples_per_pixel)
+        .filter(|pixel| pixel.iter().any(Option::is_some))
+        .count();
     if covered == 0 {
         eprintln!(
             "detp: warning: camera '{}' sees none of {}",
@@ -163,6 +177,7 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
         )
     };
     let (radiance, estimate, points) = radiance;
+    let radiance = render::pixel_means(&radiance, samples_per_pixel);
     phases.lap("shading_seconds");
 
     let comment = format!(
@@ -170,7 +185,7 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
         args.scene.display(),
         view.name,
         estimate.method,
-        if args.at_pixels { "each pixel's hit point" } else { "vertices, interpolated" },
+        if args.at_pixels { "each sample's hit point" } else { "vertices, interpolated" },
         estimate.radius
     );
     image::write_exr(
@@ -196,7 +211,7 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
         None => String::new(),
     };
     println!(
-        "{} × {} pixels from camera '{}', {covered} on the scene; irradiance by {} at {points} {}, d = {:.5} m; wrote {}{preview}",
+        "{} × {} pixels × {samples_per_pixel} samples from camera '{}', {covered} pixels on the scene; irradiance by {} at {points} {}, d = {:.5} m; wrote {}{preview}",
         view.width,
         view.height,
         view.name,
@@ -211,6 +226,7 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
         stats.insert("camera".into(), json!(view.name));
         stats.insert("width".into(), json!(view.width));
         stats.insert("height".into(), json!(view.height));
+        stats.insert("samples_per_pixel".into(), json!(samples_per_pixel));
         stats.insert("pixels_on_scene".into(), json!(covered));
         stats.insert(
             "irradiance_at".into(),

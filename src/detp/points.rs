@@ -32,13 +32,23 @@ impl Points {
         self.positions.is_empty()
     }
 
-    /// Mean distance from each point to its nearest neighbour: the paper's Δx (§3), which
-    /// with the disc radius gives r = Δx/d. 0 for fewer than two distinct points.
+    /// Mean distance from each distinct position to the nearest other one: the paper's Δx
+    /// (§3), which with the disc radius gives r = Δx/d. Coincident points (a vertex shared
+    /// by two meshes, or asked for on both sides of a surface) count once, so that they do
+    /// not pull Δx to zero. 0 for fewer than two distinct positions.
     pub fn mean_spacing(&self) -> f32 {
-        if self.positions.len() < 2 {
+        let mut coords: Vec<[f32; 3]> = self.positions.iter().map(|p| p.to_array()).collect();
+        coords.sort_by(|a, b| {
+            a.iter()
+                .zip(b)
+                .map(|(x, y)| x.total_cmp(y))
+                .find(|o| o.is_ne())
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        coords.dedup();
+        if coords.len() < 2 {
             return 0.0;
         }
-        let coords: Vec<[f32; 3]> = self.positions.iter().map(|p| p.to_array()).collect();
         let tree = kiddo::ImmutableKdTree::<f32, 3>::new_from_slice(&coords);
         let two = std::num::NonZero::new(2).expect("2 is not zero");
         let distances: Vec<f64> = coords
@@ -54,7 +64,7 @@ impl Points {
                 )
             })
             .collect();
-        // Summed in point order, so the result does not depend on the thread count.
+        // Summed in sorted order, so the result does not depend on the thread count.
         let total: f64 = distances.iter().sum();
         (total / coords.len() as f64) as f32
     }

@@ -7,7 +7,8 @@
 //! emit, `albedo·E/π`), times one exposure for the whole scene, clipped to [0, 1]. One
 //! mesh per material, because it differs per material where two materials share a vertex. Geometry is the scene model's (transforms applied, frame
 //! coordinates under a root node placed at the frame origin), so instanced meshes get one
-//! copy each, as their lighting differs. Materials are written unlit with a white base
+//! copy each, as their lighting differs. A double-sided material's triangles are written
+//! twice, front and back as single-sided meshes, each with its own side's irradiance. Materials are written unlit with a white base
 //! colour: a viewer then shows `COLOR_0` itself instead of relighting the surface; albedo
 //! and emission are kept in the material's `extras`.
 
@@ -40,13 +41,110 @@ pub fn exposure_for(radiances: impl Iterator<Item = Vec3>) -> f32 {
     1.0 / p99
 }
 
-/// The lit document; `irradiance[i]` belongs to `scene.positions[i]`.
-pub fn lit_document(scene: &Scene, irradiance: &[DVec3], source_note: String) -> GltfDocument {
+/// Per vertex, whether a double-sided triangle uses it: those vertices need the
+/// irradiance of their back side too.
+pub fn double_sided_vertices(scene: &Scene) -> Vec<bool> {
+    let mut used = vec![false; scene.positions.len()];
+    for (t, tri) in scene.triangles.iter().enumerate() {
+        if scene.material_of(t as u32).double_sided {
+            for &v in tri {
+                used[v as usize] = true;
+            }
+        }
+    }
+    used
+}
+
+/// Irradiance per scene vertex on the side its normal faces (`front`) and, for the
+/// vertices [`double_sided_vertices`] marks, on the other side (`back`, same indexing;
+/// other entries are not read).
+pub struct VertexIrradiance<'a> {
+    pub front: &'a [DVec3],
+    pub back: &'a [DVec3],
+}
+
+/// One face of a material's triangles as a mesh: the front as wound, or the back with the
+/// winding reversed and the normals negated, each with its side's values.
+fn face_mesh(
+    scene: &Scene,
+    material_index: usize,
+    back: bool,
+    irradiance: &[DVec3],
+    exposure: f32,
+    doc_material: usize,
+) -> Option<MeshData> {
+    let material = &scene.materials[material_index];
+    let mut remap = vec![u32::MAX; scene.positions.len()];
+    let mut mesh = MeshData {
+        name: if back {
+            format!("{} (back)", material.name)
+        } else {
+            material.name.clone()
+        },
+        normals: Some(Vec::new()),
+        material: doc_material,
+        ..MeshData::default()
+    };
+    let mut e_values = Vec::new();
+    let mut colours = Vec::new();
+    for (tri, _) in scene
+        .triangles
+        .iter()
+        .zip(&scene.triangle_materials)
+        .filter(|(_, &tm)| tm as usize == material_index)
+    {
+        let corners = if back { [tri[0], tri[2], tri[1]] } else { *tri };
+        for v in corners {
+            let slot = &mut remap[v as usize];
+            if *slot == u32::MAX {
+                *slot = mesh.positions.len() as u32;
+                mesh.positions.push(scene.positions[v as usize]);
+                let normal = scene.normals[v as usize];
+                if let Some(normals) = &mut mesh.normals {
+                    normals.push(if back { -normal } else { normal });
+                }
+                let e = irradiance[v as usize];
+                e_values.push(e.as_vec3());
+                colours.push((exposure * radiosity(material, e)).clamp(Vec3::ZERO, Vec3::ONE));
+            }
+            mesh.indices.push(*slot);
+        }
+    }
+    if mesh.indices.is_empty() {
+        return None;
+    }
+    mesh.attributes = vec![
+        VertexAttribute {
+            name: "COLOR_0".into(),
+            values: colours,
+            extras: Some(json!({
+                "quantity": "radiosity as radiance, Le + albedo * E / pi, linear RGB, times exposure, clamped to [0, 1]",
+                "exposure": exposure,
+                "exposure_units": "1 / (W m^-2 sr^-1)",
+            })),
+        },
+        VertexAttribute {
+            name: "_IRRADIANCE".into(),
+            values: e_values,
+            extras: Some(json!({"quantity": "irradiance E, linear RGB", "units": "W/m^2"})),
+        },
+    ];
+    Some(mesh)
+}
+
+/// The lit document. A double-sided material becomes two single-sided meshes, its front
+/// and its back, each showing its own side's light.
+pub fn lit_document(
+    scene: &Scene,
+    irradiance: &VertexIrradiance,
+    source_note: String,
+) -> GltfDocument {
     assert_eq!(
-        irradiance.len(),
+        irradiance.front.len(),
         scene.positions.len(),
         "one irradiance per scene vertex"
     );
+    assert_eq!(irradiance.back.len(), scene.positions.len());
     let exposure = exposure_for(
         scene
             .triangles
@@ -55,7 +153,13 @@ pub fn lit_document(scene: &Scene, irradiance: &[DVec3], source_note: String) ->
             .filter(|(t, _)| !scene.material_of(*t as u32).is_emissive())
             .flat_map(|(t, tri)| {
                 let material = scene.material_of(t as u32);
-                tri.map(|v| radiosity(material, irradiance[v as usize]))
+                let back = material.double_sided.then_some(irradiance.back);
+                tri.into_iter().flat_map(move |v| {
+                    [Some(irradiance.front), back]
+                        .into_iter()
+                        .flatten()
+                        .map(move |side| radiosity(material, side[*v as usize]))
+                })
             }),
     );
     let mut doc = GltfDocument {
@@ -64,65 +168,32 @@ pub fn lit_document(scene: &Scene, irradiance: &[DVec3], source_note: String) ->
         ..GltfDocument::default()
     };
     for (m, material) in scene.materials.iter().enumerate() {
-        let mut remap = vec![u32::MAX; scene.positions.len()];
-        let mut mesh = MeshData {
-            name: material.name.clone(),
-            normals: Some(Vec::new()),
-            material: doc.materials.len(),
-            ..MeshData::default()
+        let faces: &[(bool, &[DVec3])] = if material.double_sided {
+            &[(false, irradiance.front), (true, irradiance.back)]
+        } else {
+            &[(false, irradiance.front)]
         };
-        let mut e_values = Vec::new();
-        let mut colours = Vec::new();
-        for (tri, _) in scene
-            .triangles
+        let meshes: Vec<MeshData> = faces
             .iter()
-            .zip(&scene.triangle_materials)
-            .filter(|(_, &tm)| tm as usize == m)
-        {
-            for &v in tri {
-                let slot = &mut remap[v as usize];
-                if *slot == u32::MAX {
-                    *slot = mesh.positions.len() as u32;
-                    mesh.positions.push(scene.positions[v as usize]);
-                    if let Some(normals) = &mut mesh.normals {
-                        normals.push(scene.normals[v as usize]);
-                    }
-                    let e = irradiance[v as usize];
-                    e_values.push(e.as_vec3());
-                    colours.push((exposure * radiosity(material, e)).clamp(Vec3::ZERO, Vec3::ONE));
-                }
-                mesh.indices.push(*slot);
-            }
-        }
-        if mesh.indices.is_empty() {
+            .filter_map(|&(back, values)| {
+                face_mesh(scene, m, back, values, exposure, doc.materials.len())
+            })
+            .collect();
+        if meshes.is_empty() {
             continue;
         }
-        mesh.attributes = vec![
-            VertexAttribute {
-                name: "COLOR_0".into(),
-                values: colours,
-                extras: Some(json!({
-                    "quantity": "radiosity as radiance, Le + albedo * E / pi, linear RGB, times exposure, clamped to [0, 1]",
-                    "exposure": exposure,
-                    "exposure_units": "1 / (W m^-2 sr^-1)",
-                })),
-            },
-            VertexAttribute {
-                name: "_IRRADIANCE".into(),
-                values: e_values,
-                extras: Some(json!({"quantity": "irradiance E, linear RGB", "units": "W/m^2"})),
-            },
-        ];
         doc.materials.push(MaterialData {
             name: material.name.clone(),
             base_color: Vec3::ONE,
             emission: Vec3::ZERO,
-            double_sided: material.double_sided,
+            // Each face is its own mesh with its own light, so each is drawn from its side.
+            double_sided: false,
             unlit: true,
             extras: Some(json!({"albedo": material.albedo.to_array(),
-                "emission": material.emission.to_array(), "emission_units": "W/(m^2 sr)"})),
+                "emission": material.emission.to_array(), "emission_units": "W/(m^2 sr)",
+                "double_sided": material.double_sided})),
         });
-        doc.meshes.push(mesh);
+        doc.meshes.extend(meshes);
     }
     for light in &scene.lights {
         let peak = light.intensity.max_element();

@@ -1,5 +1,6 @@
-//! Pictures of a scene lit by DETP: a glTF camera (or one framing the bounds), one primary
-//! ray per pixel centre through Embree, and the radiance each pixel sees,
+//! Pictures of a scene lit by DETP: a glTF camera (or one framing the bounds), primary
+//! rays through Embree on a stratified k × k grid in each pixel (k = 1: the centre), and
+//! the radiance each pixel sees, the mean over its samples of
 //! `L = Le + albedo/π · E`, from irradiance that the caller computed at the points this
 //! module asks for: the scene's vertices the picture shows (interpolated barycentrically)
 //! or the visible hit points themselves. It traces no photons and estimates nothing.
@@ -94,11 +95,11 @@ impl View {
         }
     }
 
-    /// The ray through the centre of pixel (`x`, `y`), `y` counted down from the top row:
-    /// origin and unit direction.
-    pub fn ray(&self, x: u32, y: u32) -> (Vec3, Vec3) {
-        let sx = 2.0 * (x as f32 + 0.5) / self.width as f32 - 1.0;
-        let sy = 1.0 - 2.0 * (y as f32 + 0.5) / self.height as f32;
+    /// The ray through the point (`fx`, `fy`) ∈ [0, 1)² of pixel (`x`, `y`), `y` counted
+    /// down from the top row: origin and unit direction.
+    pub fn ray(&self, x: u32, y: u32, fx: f32, fy: f32) -> (Vec3, Vec3) {
+        let sx = 2.0 * (x as f32 + fx) / self.width as f32 - 1.0;
+        let sy = 1.0 - 2.0 * (y as f32 + fy) / self.height as f32;
         match self.lens {
             Lens::Pinhole {
                 tan_half_fov,
@@ -129,14 +130,26 @@ pub struct PixelHit {
     pub front: bool,
 }
 
-/// The first hit of every pixel's ray, row by row from the top; `None` where the ray
-/// leaves the scene.
-pub fn primary_hits(scene: &Scene, bvh: &TriangleScene, view: &View) -> Vec<Option<PixelHit>> {
-    let width = view.width;
-    (0..view.width as usize * view.height as usize)
+/// The first hit of each of the `k × k` stratified sample rays of every pixel (pixel by
+/// pixel, row by row from the top; samples row by row within a pixel, at the centres of
+/// the k × k cells); `None` where a ray leaves the scene.
+pub fn primary_hits(
+    scene: &Scene,
+    bvh: &TriangleScene,
+    view: &View,
+    k: u32,
+) -> Vec<Option<PixelHit>> {
+    let per_pixel = (k * k) as usize;
+    (0..view.width as usize * view.height as usize * per_pixel)
         .into_par_iter()
         .map(|i| {
-            let (origin, direction) = view.ray(i as u32 % width, i as u32 / width);
+            let (pixel, sample) = ((i / per_pixel) as u32, (i % per_pixel) as u32);
+            let (origin, direction) = view.ray(
+                pixel % view.width,
+                pixel / view.width,
+                ((sample % k) as f32 + 0.5) / k as f32,
+                ((sample / k) as f32 + 0.5) / k as f32,
+            );
             let hit = bvh.intersect(origin, direction, 0.0, f32::INFINITY)?;
             let (_, normal) = scene.triangle_area_normal(hit.triangle);
             Some(PixelHit {
@@ -261,4 +274,12 @@ fn surface_radiance(scene: &Scene, hit: &PixelHit, e: DVec3) -> Vec3 {
         Vec3::ZERO
     };
     emitted + material.albedo * e.as_vec3() / PI
+}
+
+/// Pixel values as the mean of each pixel's `samples` consecutive values (a box filter).
+pub fn pixel_means(radiance: &[Vec3], samples: usize) -> Vec<Vec3> {
+    radiance
+        .chunks(samples)
+        .map(|c| c.iter().sum::<Vec3>() / samples as f32)
+        .collect()
 }
