@@ -154,7 +154,7 @@ pub fn lit_document(
             .flat_map(|(t, tri)| {
                 let material = scene.material_of(t as u32);
                 let back = material.double_sided.then_some(irradiance.back);
-                tri.into_iter().flat_map(move |v| {
+                tri.iter().flat_map(move |v| {
                     [Some(irradiance.front), back]
                         .into_iter()
                         .flatten()
