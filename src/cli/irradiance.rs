@@ -235,15 +235,16 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
     let pts = args.points.load(mesh, args.estimation.seed)?;
     // A lit glTF shows both faces of double-sided surfaces, so their vertices are also
     // estimated on the back; the CSV keeps the points asked for.
-    let mut all_points = pts.clone();
+    let mut all_points = std::borrow::Cow::Borrowed(&pts);
     let mut back_point = vec![u32::MAX; mesh.positions.len()];
     if args.outputs.iter().any(|o| matches!(o, Output::LitGltf(_))) {
         let double_sided = detp::output::lit::double_sided_vertices(mesh);
         for (v, _) in double_sided.iter().enumerate().filter(|(_, &d)| d) {
-            back_point[v] = all_points.len() as u32;
-            all_points.positions.push(pts.positions[v]);
-            all_points.normals.push(-pts.normals[v]);
-            all_points.world.push(pts.world[v]);
+            let extended = all_points.to_mut();
+            back_point[v] = extended.len() as u32;
+            extended.positions.push(pts.positions[v]);
+            extended.normals.push(-pts.normals[v]);
+            extended.world.push(pts.world[v]);
         }
     }
     phases.lap("points_seconds");
@@ -344,17 +345,18 @@ pub fn estimate(
         )));
     }
     let discs = pts.discs(radius);
+    // Segments the run will see: the ray file's, or the tracer's expectation.
     let segments_estimate =
         detp::detp::memory::segments_per_photon(scene, args.max_bounces) * args.photons as f64;
+    let segments = match &args.rays {
+        Some(path) => std::fs::metadata(path)
+            .map(|m| m.len() as f64 / 45.0)
+            .unwrap_or(segments_estimate),
+        None => segments_estimate,
+    };
     let method = match args.method {
         MethodArg::Fixed(m) => m,
         MethodArg::Auto => {
-            let segments = match &args.rays {
-                Some(path) => std::fs::metadata(path)
-                    .map(|m| m.len() as f64 / 45.0)
-                    .unwrap_or(segments_estimate),
-                None => segments_estimate,
-            };
             let choice = detp::detp::select::choose(
                 pts.mean_spacing(),
                 radius,
@@ -382,8 +384,6 @@ pub fn estimate(
     }
 
     let threads = rayon::current_num_threads();
-    let segments_estimate =
-        detp::detp::memory::segments_per_photon(scene, args.max_bounces) * args.photons as f64;
     if !stream && args.rays.is_none() {
         check_memory(
             &format!("storing the rays of {} photons", args.photons),
@@ -397,19 +397,13 @@ pub fn estimate(
         Method::SphereCache | Method::PhotonMap => "lower --photons",
         _ => "use fewer points (--samples, --points)",
     };
-    let segments_for_index = match &args.rays {
-        Some(path) => std::fs::metadata(path)
-            .map(|m| m.len() as f64 / 45.0)
-            .unwrap_or(segments_estimate),
-        None => segments_estimate,
-    };
     check_memory(
         &format!("the {} index over {} points", method, discs.len()),
         detp::detp::memory::index_bytes(
             &detp::detp::memory::IndexPlan {
                 method,
                 points: discs.len(),
-                segments: segments_for_index,
+                segments,
                 radius,
                 octree_depth: args.depth,
                 q: args.q,

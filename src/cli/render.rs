@@ -145,7 +145,7 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
     }
     phases.lap("primary_rays_seconds");
 
-    let radiance = if args.at_pixels {
+    let (radiance, estimate, points) = if args.at_pixels {
         let (points, of_pixel) = render::hit_points(mesh, &hits);
         let e = estimate(
             &args.scene,
@@ -176,7 +176,6 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
             visible.points.len(),
         )
     };
-    let (radiance, estimate, points) = radiance;
     let radiance = render::pixel_means(&radiance, samples_per_pixel);
     phases.lap("shading_seconds");
 

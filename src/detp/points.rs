@@ -121,11 +121,9 @@ pub fn samples(scene: &Scene, n: usize, seed: u64) -> Points {
         let p = a * w0 + b * w1 + c * w2;
         points.positions.push(p);
         points.world.push(p.as_dvec3() + scene.origin);
-        let [na, nb, nc] = tri.map(|k| scene.normals[k as usize]);
-        let geometric = scene.triangle_area_normal(t as u32).1;
         points
             .normals
-            .push((na * w0 + nb * w1 + nc * w2).normalize_or(geometric));
+            .push(scene.shading_normal(t as u32, Vec3::new(w0, w1, w2)));
     }
     points
 }

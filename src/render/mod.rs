@@ -232,14 +232,7 @@ pub fn hit_points(scene: &Scene, hits: &[Option<PixelHit>]) -> (Points, Vec<u32>
             continue;
         };
         of_pixel.push(points.len() as u32);
-        let tri = scene.triangles[hit.triangle as usize];
-        let (_, geometric) = scene.triangle_area_normal(hit.triangle);
-        let shading = tri
-            .iter()
-            .zip(hit.weights.to_array())
-            .map(|(&v, w)| scene.normals[v as usize] * w)
-            .sum::<Vec3>()
-            .normalize_or(geometric);
+        let shading = scene.shading_normal(hit.triangle, hit.weights);
         points.positions.push(hit.position);
         points
             .normals

@@ -179,6 +179,14 @@ impl Scene {
         (0.5 * length, cross / length)
     }
 
+    /// The shading normal at barycentric `weights` (of v0, v1, v2) of a triangle: its
+    /// vertex normals interpolated and normalised, the geometric normal where they cancel.
+    pub fn shading_normal(&self, triangle: u32, weights: Vec3) -> Vec3 {
+        let [a, b, c] = self.triangles[triangle as usize].map(|v| self.normals[v as usize]);
+        (a * weights.x + b * weights.y + c * weights.z)
+            .normalize_or(self.triangle_area_normal(triangle).1)
+    }
+
     /// Radiant power (W, RGB) a punctual light emits. A directional light is taken to
     /// emit through the disc of radius `bounding_radius` facing it, which covers the scene.
     pub fn light_power(&self, light: &Light) -> Vec3 {

@@ -48,7 +48,6 @@ impl Scene {
         for (t, tri) in self.triangles.iter().enumerate() {
             let n = self.cuts_for(t as u32, max_edge);
             let corners = tri.map(|v| self.positions[v as usize]);
-            let corner_normals = tri.map(|v| self.normals[v as usize]);
             // Grid vertex (i, j): weight i/n on corner 1, j/n on corner 2.
             let mut grid = Vec::with_capacity(((n + 1) * (n + 2) / 2) as usize);
             for i in 0..=n {
@@ -70,12 +69,7 @@ impl Scene {
                                 let w = Vec3::new(k as f32, i as f32, j as f32) / n as f32;
                                 out.positions
                                     .push(corners[0] * w.x + corners[1] * w.y + corners[2] * w.z);
-                                let normal = corner_normals[0] * w.x
-                                    + corner_normals[1] * w.y
-                                    + corner_normals[2] * w.z;
-                                out.normals.push(
-                                    normal.normalize_or(self.triangle_area_normal(t as u32).1),
-                                );
+                                out.normals.push(self.shading_normal(t as u32, w));
                                 (out.positions.len() - 1) as u32
                             };
                             match on_edge {
