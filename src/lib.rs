@@ -8,6 +8,7 @@
 pub mod atomic;
 pub mod detp;
 pub mod embree;
+pub mod estimate;
 pub mod generate;
 pub mod geom;
 pub mod output;

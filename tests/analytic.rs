@@ -4,6 +4,7 @@
 mod common;
 
 use common::*;
+use detp::detp::clip::DiscSupport;
 use detp::detp::{estimate, Method, MethodSettings};
 use detp::embree::Device;
 use detp::geom::Disc;
@@ -75,9 +76,18 @@ fn black_plane_under_a_point_light() {
         octree_depth: None,
         scene_radius: scene.bounding_radius(),
     };
-    let (crossings, _) =
-        estimate(Method::DiscEmbree, &rays, &discs, &settings, &device, false).unwrap();
-    let e = crossings.irradiance(d);
+    let whole = DiscSupport::whole(&discs);
+    let (crossings, _) = estimate(
+        Method::DiscEmbree,
+        &rays,
+        &discs,
+        &whole,
+        &settings,
+        &device,
+        false,
+    )
+    .unwrap();
+    let e = crossings.irradiance(&whole);
     // Each photon carries w = 4πI/N and crosses a disc with probability p = Ē·πd²/(4πI),
     // Ē the disc average of I cos θ / r² (the estimator's expectation: its bias against the
     // point value is the disc averaging, computed here). The crossing count is binomial,
@@ -163,16 +173,18 @@ fn furnace_box_irradiance_is_pi_le_over_one_minus_rho() {
         octree_depth: None,
         scene_radius: scene.bounding_radius(),
     };
+    let whole = DiscSupport::whole(&discs);
     let (crossings, _) = estimate(
         Method::SphereCache,
         &rays,
         &discs,
+        &whole,
         &settings,
         &device,
         false,
     )
     .unwrap();
-    let e = crossings.irradiance(d);
+    let e = crossings.irradiance(&whole);
     let expected = PI * f64::from(le) / (1.0 - rho);
     // Crossings of one disc are near-independent events each carrying w, so
     // SE(Ê) ≈ w·√(n)/(πd²) with n = Ē·πd²/w the expected count.

@@ -219,7 +219,7 @@ fn irradiance_methods_write_the_same_csv_and_stats() {
         assert_eq!(json["points"], 300);
         assert!(json["crossings"].as_u64().unwrap() > 0);
         assert!(json["ray_disc_tests"].as_u64().unwrap() >= json["crossings"].as_u64().unwrap());
-        assert!(json["phases"]["query_seconds"].is_number());
+        assert!(json["phases"]["trace_and_query_seconds"].is_number());
         outputs.push(std::fs::read(&out).unwrap());
     }
     assert!(

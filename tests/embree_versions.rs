@@ -9,6 +9,7 @@
 mod common;
 
 use common::*;
+use detp::detp::clip::DiscSupport;
 use detp::detp::{estimate, Method, MethodSettings};
 use detp::embree::Device;
 use detp::geom::Disc;
@@ -98,9 +99,18 @@ fn embree_3_and_4_give_the_same_rays_and_irradiance() {
         Method::DiscEmbree,
         Method::DiscOctree,
     ] {
-        let (crossings, _) =
-            estimate(method, &rays, &discs, &method_settings, &device, false).unwrap();
-        let e = crossings.irradiance(radius);
+        let whole = DiscSupport::whole(&discs);
+        let (crossings, _) = estimate(
+            method,
+            &rays,
+            &discs,
+            &whole,
+            &method_settings,
+            &device,
+            false,
+        )
+        .unwrap();
+        let e = crossings.irradiance(&whole);
         let worst = e
             .iter()
             .zip(&expected)

@@ -5,6 +5,7 @@
 mod common;
 
 use common::*;
+use detp::detp::clip::DiscSupport;
 use detp::detp::points::{self, Points};
 use detp::detp::sphere_cache::MAX_SPHERES;
 use detp::detp::{estimate, IndexReport, Method, MethodSettings};
@@ -39,11 +40,13 @@ fn agree(
         octree_depth: depth,
         scene_radius,
     };
+    let whole = DiscSupport::whole(discs);
     let (oracle, raw_report) =
-        estimate(Method::Raw, rays, discs, &settings, &device, true).unwrap();
+        estimate(Method::Raw, rays, discs, &whole, &settings, &device, true).unwrap();
     let mut reports = vec![raw_report];
     for method in &DETP[1..] {
-        let (got, report) = estimate(*method, rays, discs, &settings, &device, true).unwrap();
+        let (got, report) =
+            estimate(*method, rays, discs, &whole, &settings, &device, true).unwrap();
         assert_eq!(
             got.sorted_pairs(),
             oracle.sorted_pairs(),
@@ -55,8 +58,7 @@ fn agree(
         );
         reports.push(report);
     }
-    let radius = discs.first().map_or(1.0, |d| d.radius);
-    let e = oracle.irradiance(radius);
+    let e = oracle.irradiance(&whole);
     assert!(
         e.iter().all(|v| v.is_finite() && v.min_element() >= 0.0),
         "non-finite or negative irradiance"
@@ -192,10 +194,19 @@ fn crossings_of(scene: &Scene, discs: &[Disc]) -> u64 {
         octree_depth: None,
         scene_radius: scene.bounding_radius(),
     };
-    estimate(Method::DiscEmbree, &rays, discs, &settings, &device, false)
-        .unwrap()
-        .0
-        .crossings
+    let whole = DiscSupport::whole(discs);
+    estimate(
+        Method::DiscEmbree,
+        &rays,
+        discs,
+        &whole,
+        &settings,
+        &device,
+        false,
+    )
+    .unwrap()
+    .0
+    .crossings
 }
 
 #[test]
@@ -539,6 +550,7 @@ fn zero_power_segments_cross_but_add_nothing() {
             method,
             &rays,
             &[disc_at_origin()],
+            &DiscSupport::whole(&[disc_at_origin()]),
             &settings,
             &device,
             false,

@@ -3,6 +3,7 @@
 mod common;
 
 use common::*;
+use detp::detp::clip::DiscSupport;
 use detp::output::gltf_writer::{GltfDocument, MaterialData};
 use detp::reference::{irradiance, ReferenceSettings};
 use glam::{DVec3, Vec3};
@@ -260,16 +261,19 @@ fn detp_and_the_reference_agree_on_the_cornell_box() {
         octree_depth: None,
         scene_radius: scene.bounding_radius(),
     };
+    let discs = pts.discs(d);
+    let whole = DiscSupport::whole(&discs);
     let (crossings, _) = estimate(
         Method::DiscEmbree,
         &rays,
-        &pts.discs(d),
+        &discs,
+        &whole,
         &settings,
         &device,
         false,
     )
     .unwrap();
-    let detp_e = crossings.irradiance(d);
+    let detp_e = crossings.irradiance(&whole);
     let mut relative: Vec<f64> = detp_e
         .iter()
         .zip(&reference.irradiance)

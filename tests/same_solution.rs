@@ -1,16 +1,20 @@
 //! Paper §4: "for any given scene and set of rays, they will calculate the same solution".
 //! Here: raw, sphere cache, disc indexing in Embree and in the octree find the identical
 //! set of (segment, disc) crossings and bit for bit the same irradiance, on the Cornell box
-//! and a tree, for d ∈ {0.5, 1, 4, 16} % and Q ∈ {0.3, 0.65, 0.9}; streaming disc-embree
-//! equals stored; and the same holds on random discs and segments (proptest).
+//! and a tree, for d ∈ {0.5, 1, 4, 16} % and Q ∈ {0.3, 0.65, 0.9}, over whole discs and
+//! discs clipped by the geometry; streaming disc-embree equals stored, for all segments
+//! and for the bounced ones only; the whole pipeline gives bit-identical irradiance with
+//! every method, direct light either way and clipping on and off; and the same holds on
+//! random discs and segments (proptest).
 
 mod common;
 
 use common::*;
+use detp::detp::clip::DiscSupport;
 use detp::detp::{disc_index, estimate, points, Method, MethodSettings};
-use detp::embree::{Device, DiscScene};
+use detp::embree::{Device, DiscScene, TriangleScene};
 use detp::geom::Disc;
-use detp::photon::{trace_photons, RaySet, TraceSettings, Tracer};
+use detp::photon::{trace_photons, trace_subset, PhotonSubset, RaySet, TraceSettings, Tracer};
 use detp::scene::Scene;
 use glam::Vec3;
 use proptest::prelude::*;
@@ -23,13 +27,39 @@ fn settings(scene: &Scene, q: f32) -> MethodSettings {
     }
 }
 
-/// Every method against `raw`; the sphere cache at each Q.
-fn check_all_methods(name: &str, scene: &Scene, rays: &RaySet, discs: &[Disc]) {
+/// Every method against `raw`, over whole discs and clipped ones; the sphere cache at
+/// each Q.
+fn check_all_methods(
+    name: &str,
+    scene: &Scene,
+    bvh: &TriangleScene,
+    rays: &RaySet,
+    discs: &[Disc],
+) {
+    let whole = DiscSupport::whole(discs);
+    let clipped = DiscSupport::clipped(discs, scene, bvh, 32, &|_| {});
+    let wholes = check_methods_with(name, scene, rays, discs, &whole);
+    let cut = check_methods_with(&format!("{name} clipped"), scene, rays, discs, &clipped);
+    assert!(
+        cut < wholes,
+        "{name}: clipping removed no crossing ({cut} of {wholes})"
+    );
+}
+
+/// Every method against `raw` over `support`; returns raw's crossing count.
+fn check_methods_with(
+    name: &str,
+    scene: &Scene,
+    rays: &RaySet,
+    discs: &[Disc],
+    support: &DiscSupport,
+) -> u64 {
     let device = Device::new().unwrap();
     let (oracle, _) = estimate(
         Method::Raw,
         rays,
         discs,
+        support,
         &settings(scene, 0.65),
         &device,
         true,
@@ -46,7 +76,16 @@ fn check_all_methods(name: &str, scene: &Scene, rays: &RaySet, discs: &[Disc]) {
     ];
     for (method, q) in runs {
         let name = format!("{name} Q={q}");
-        let (got, _) = estimate(method, rays, discs, &settings(scene, q), &device, true).unwrap();
+        let (got, _) = estimate(
+            method,
+            rays,
+            discs,
+            support,
+            &settings(scene, q),
+            &device,
+            true,
+        )
+        .unwrap();
         assert_eq!(
             got.crossings, oracle.crossings,
             "{name} {method}: crossing count"
@@ -64,9 +103,10 @@ fn check_all_methods(name: &str, scene: &Scene, rays: &RaySet, discs: &[Disc]) {
             "{name} {method}: more tests than raw"
         );
     }
+    oracle.crossings
 }
 
-fn traced(path: &std::path::Path, photons: u64) -> (Scene, RaySet) {
+fn traced(path: &std::path::Path, photons: u64) -> (Scene, TriangleScene, RaySet) {
     let scene = load_scene(path);
     let bvh = bvh(&scene);
     let tracer = Tracer::new(&scene, &bvh);
@@ -80,13 +120,13 @@ fn traced(path: &std::path::Path, photons: u64) -> (Scene, RaySet) {
         &|_| {},
     );
     drop(tracer);
-    (scene, rays)
+    (scene, bvh, rays)
 }
 
 #[test]
 fn cornell_box_all_methods_agree_exactly() {
     let path = cornell_path();
-    let (scene, rays) = traced(&path, 20_000);
+    let (scene, bvh, rays) = traced(&path, 20_000);
     let mut pts = points::vertices(&scene);
     let sampled = points::samples(&scene, 600, 4);
     pts.positions.extend(sampled.positions);
@@ -96,6 +136,7 @@ fn cornell_box_all_methods_agree_exactly() {
         check_all_methods(
             &format!("cornell d={fraction}"),
             &scene,
+            &bvh,
             &rays,
             &pts.discs(radius),
         );
@@ -111,13 +152,14 @@ fn tree_all_methods_agree_exactly() {
     })
     .unwrap();
     let path = write(dir.path(), "tree.glb", &doc);
-    let (scene, rays) = traced(&path, 20_000);
+    let (scene, bvh, rays) = traced(&path, 20_000);
     let pts = points::vertices(&scene);
     for fraction in [0.005f32, 0.01, 0.04, 0.16] {
         let radius = fraction * scene.bounds.diagonal();
         check_all_methods(
             &format!("tree d={fraction}"),
             &scene,
+            &bvh,
             &rays,
             &pts.discs(radius),
         );
@@ -138,28 +180,75 @@ fn streaming_disc_embree_equals_stored_rays_at_any_thread_count() {
     let discs = points::samples(&scene, 500, 1).discs(0.02 * scene.bounds.diagonal());
     let device = Device::new().unwrap();
     let disc_scene = DiscScene::new(&device, discs.clone()).unwrap();
-    let (rays, _) = trace_photons(&tracer, &settings, &|_| {});
-    let stored = disc_index::estimate(&rays, &disc_scene, false);
-    for threads in [1, 2] {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        let (streamed, stats) = pool.install(|| {
-            disc_index::estimate_streaming(
-                &tracer,
-                &settings,
-                &disc_scene,
-                disc_index::PhotonSubset::ALL,
-                &|_| {},
-            )
-        });
-        assert_eq!(stats.segments as usize, rays.len());
-        assert!(
-            streamed.power == stored.power,
-            "{threads} threads: streaming differs from stored"
-        );
-        assert_eq!(streamed.crossings, stored.crossings);
+    let (all_rays, _) = trace_photons(&tracer, &settings, &|_| {});
+    for (min_depth, support) in [
+        (0, DiscSupport::whole(&discs)),
+        (1, DiscSupport::clipped(&discs, &scene, &bvh, 32, &|_| {})),
+    ] {
+        let subset = PhotonSubset { first: 3, step: 16 };
+        let (rays, _) = trace_subset(&tracer, &settings, subset, min_depth, &|_| {});
+        if min_depth == 0 {
+            // Batch 3 of 16 is what splitting the whole run's rays gives.
+            assert!(detp::detp::batches::split(&all_rays, 0)[3] == rays);
+        } else {
+            assert!(rays.iter().all(|s| s.depth >= 1) && !rays.is_empty());
+        }
+        let stored = disc_index::estimate(&rays, &disc_scene, &support, false);
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let (streamed, _) = pool.install(|| {
+                disc_index::estimate_streaming(
+                    &tracer,
+                    &settings,
+                    &disc_scene,
+                    &support,
+                    subset,
+                    min_depth,
+                    &|_| {},
+                )
+            });
+            assert!(
+                streamed.power == stored.power,
+                "{threads} threads, depth ≥ {min_depth}: streaming differs from stored"
+            );
+            assert_eq!(streamed.crossings, stored.crossings);
+        }
+    }
+}
+
+#[test]
+fn the_pipeline_gives_the_same_irradiance_with_every_method_in_every_mode() {
+    use detp::estimate::{estimate, DirectMode, MethodChoice, Options};
+    let scene = load_scene(&cornell_path());
+    let bvh = bvh(&scene);
+    let pts = points::samples(&scene, 300, 9);
+    for direct in [DirectMode::ShadowRays, DirectMode::Detp] {
+        for clip_sectors in [0, 32] {
+            let run = |method| {
+                let options = Options {
+                    method: MethodChoice::Fixed(method),
+                    photons: 20_000,
+                    radius: points::Radius::Relative(0.02),
+                    direct,
+                    clip_sectors,
+                    ..Options::default()
+                };
+                estimate(&scene, &bvh, &pts, &options, &|_| {}).unwrap()
+            };
+            let oracle = run(Method::Raw);
+            assert!(oracle.irradiance.iter().any(|e| e.x > 0.0));
+            for method in [Method::SphereCache, Method::DiscEmbree, Method::DiscOctree] {
+                let got = run(method);
+                assert!(
+                    got.irradiance == oracle.irradiance
+                        && got.standard_error == oracle.standard_error,
+                    "{method}, direct {direct}, {clip_sectors} sectors: differs from raw"
+                );
+            }
+        }
     }
 }
 
@@ -195,9 +284,10 @@ proptest! {
         let discs: Vec<Disc> = centres.iter().map(|(c, n)| Disc { centre: *c, normal: *n, radius }).collect();
         let device = Device::new().unwrap();
         let s = MethodSettings { q, octree_depth: None, scene_radius: 2.0 * 3f32.sqrt() };
-        let (oracle, _) = estimate(Method::Raw, &rays, &discs, &s, &device, true).unwrap();
+        let whole = DiscSupport::whole(&discs);
+        let (oracle, _) = estimate(Method::Raw, &rays, &discs, &whole, &s, &device, true).unwrap();
         for method in [Method::SphereCache, Method::DiscEmbree, Method::DiscOctree] {
-            let (got, _) = estimate(method, &rays, &discs, &s, &device, true).unwrap();
+            let (got, _) = estimate(method, &rays, &discs, &whole, &s, &device, true).unwrap();
             prop_assert_eq!(got.sorted_pairs(), oracle.sorted_pairs(), "{}", method);
             prop_assert!(got.power == oracle.power, "{}", method);
         }
@@ -235,11 +325,13 @@ proptest! {
         let discs = points::samples(&scene, 200, seed).discs(radius);
         let device = Device::new().unwrap();
         let s = settings(&scene, 0.65);
-        let (oracle, _) = estimate(Method::Raw, &rays, &discs, &s, &device, true).unwrap();
-        for method in [Method::SphereCache, Method::DiscEmbree, Method::DiscOctree] {
-            let (got, _) = estimate(method, &rays, &discs, &s, &device, true).unwrap();
-            prop_assert_eq!(got.sorted_pairs(), oracle.sorted_pairs(), "{}", method);
-            prop_assert!(got.power == oracle.power, "{}", method);
+        for support in [DiscSupport::whole(&discs), DiscSupport::clipped(&discs, &scene, &bvh, 16, &|_| {})] {
+            let (oracle, _) = estimate(Method::Raw, &rays, &discs, &support, &s, &device, true).unwrap();
+            for method in [Method::SphereCache, Method::DiscEmbree, Method::DiscOctree] {
+                let (got, _) = estimate(method, &rays, &discs, &support, &s, &device, true).unwrap();
+                prop_assert_eq!(got.sorted_pairs(), oracle.sorted_pairs(), "{}", method);
+                prop_assert!(got.power == oracle.power, "{}", method);
+            }
         }
     }
 }

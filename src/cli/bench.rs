@@ -3,6 +3,7 @@
 
 use super::commands::{build_bvh, load_scene};
 use super::Failure;
+use detp::detp::clip::DiscSupport;
 use detp::detp::points::{self, Points, Radius};
 use detp::detp::scan::{scan, SegmentSlices};
 use detp::detp::{estimate_timed, IndexReport, Method, MethodSettings};
@@ -281,6 +282,8 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
                 for radius in &b.radii {
                     let d = radius.resolve(&scene, &pts);
                     let discs = pts.discs(d);
+                    // The paper's whole discs: the methods' own cost, compared as in §3.
+                    let support = DiscSupport::whole(&discs);
                     for &method in &b.methods {
                         let series = (threads, method, pts.len());
                         if stopped.contains(&series) {
@@ -304,7 +307,9 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
                             let start = Instant::now();
                             let run = pool
                                 .install(|| {
-                                    estimate_timed(method, rays, &discs, &settings, &device, false)
+                                    estimate_timed(
+                                        method, rays, &discs, &support, &settings, &device, false,
+                                    )
                                 })
                                 .map_err(|e| Failure::Internal(e.to_string()))?;
                             times.push(start.elapsed().as_secs_f64());

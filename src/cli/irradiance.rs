@@ -3,18 +3,12 @@
 
 use super::commands::{build_bvh, load_scene};
 use super::{check_memory, progress, Failure};
-use detp::detp::batches::{BatchSums, BATCHES};
-use detp::detp::disc_index::PhotonSubset;
-use detp::detp::photon_map::PhotonMap;
 use detp::detp::points::{self, Points, Radius};
-use detp::detp::{disc_index, BuiltMethod, IndexReport, Method, MethodSettings};
-use detp::embree::DiscScene;
-use detp::photon::{read_ray_file, trace_photons, RaySet, TraceSettings, TraceStats, Tracer};
+use detp::estimate::{Estimate, Options, PhaseClock};
 use glam::DVec3;
 use serde_json::json;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 /// Where the irradiance points come from.
 pub enum PointSource {
@@ -66,38 +60,6 @@ pub fn coordinate(x: f64) -> String {
     }
 }
 
-/// `--method`: a method, or chosen from the scene and parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum MethodArg {
-    Auto,
-    Fixed(Method),
-}
-
-/// How irradiance is estimated: shared by `detp irradiance` and `detp render`.
-pub struct Estimation {
-    pub method: MethodArg,
-    pub photons: u64,
-    pub radius: Radius,
-    pub seed: u64,
-    pub max_bounces: u8,
-    pub q: f32,
-    pub depth: Option<u32>,
-    pub k: usize,
-    pub rays: Option<PathBuf>,
-    pub memory_limit: u64,
-    /// Stop tracing once the 95th-percentile relative standard error is below this.
-    pub target_error: Option<f64>,
-}
-
-/// Irradiance and standard error per point, with what the run measured.
-pub struct Estimate {
-    pub irradiance: Vec<DVec3>,
-    pub standard_error: Vec<DVec3>,
-    pub method: Method,
-    pub radius: f32,
-    pub stats: serde_json::Map<String, serde_json::Value>,
-}
-
 /// What `detp irradiance` writes, told by each `--out` file's extension.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Output {
@@ -125,7 +87,7 @@ impl Output {
 pub struct IrradianceArgs {
     pub scene: PathBuf,
     pub points: PointSource,
-    pub estimation: Estimation,
+    pub estimation: Options,
     pub outputs: Vec<Output>,
     /// Cut triangles to this edge length (m, or % of the diagonal) before taking vertices.
     pub refine: Option<Radius>,
@@ -176,32 +138,6 @@ fn peak_memory_bytes() -> Option<u64> {
     Some(kb * 1024)
 }
 
-/// Seconds per phase of a run, in the order they happen.
-pub struct PhaseClock {
-    last: Instant,
-    pub seconds: serde_json::Map<String, serde_json::Value>,
-}
-
-impl PhaseClock {
-    pub fn start() -> PhaseClock {
-        PhaseClock {
-            last: Instant::now(),
-            seconds: serde_json::Map::new(),
-        }
-    }
-
-    /// Records the time since the previous lap under `name`.
-    pub fn lap(&mut self, name: &str) {
-        self.record(name, self.last.elapsed().as_secs_f64());
-    }
-
-    /// Records `seconds` under `name` and restarts the clock.
-    fn record(&mut self, name: &str, seconds: f64) {
-        self.seconds.insert(name.to_string(), json!(seconds));
-        self.last = Instant::now();
-    }
-}
-
 fn input(e: impl std::fmt::Display) -> Failure {
     Failure::Input(e.to_string())
 }
@@ -248,20 +184,14 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
         }
     }
     phases.lap("points_seconds");
-    let estimate = estimate(
-        &args.scene,
-        &scene,
-        &bvh,
-        &all_points,
-        &args.estimation,
-        &mut phases,
-    )?;
+    let estimate = estimate(&scene, &bvh, &all_points, &args.estimation, &mut phases)?;
     let Estimate {
         mut irradiance,
         mut standard_error,
         method,
         radius,
         mut stats,
+        ..
     } = estimate;
     let back: Vec<DVec3> = back_point
         .iter()
@@ -326,242 +256,26 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
     Ok(())
 }
 
-/// Irradiance at `pts` by the chosen method, with the memory checks, progress bars and
-/// statistics every command that estimates shares.
+/// The library pipeline with progress bars, its notes printed and its errors mapped to
+/// exit statuses; the pipeline's phase times join `phases`.
 pub fn estimate(
-    scene_path: &Path,
     scene: &detp::scene::Scene,
     bvh: &detp::embree::TriangleScene,
     pts: &Points,
-    args: &Estimation,
+    options: &Options,
     phases: &mut PhaseClock,
 ) -> Result<Estimate, Failure> {
-    let radius = args.radius.resolve(scene, pts);
-    if !(radius.is_finite() && radius > 0.0) {
-        return Err(Failure::Input(format!(
-            "{}: --radius {} gives {radius} m for this scene; give an absolute radius",
-            scene_path.display(),
-            args.radius
-        )));
+    let bars = progress::PhaseBars::default();
+    let result = detp::estimate::estimate(scene, bvh, pts, options, &|p| bars.report(p));
+    bars.report(detp::estimate::Progress::End);
+    let mut estimate = result?;
+    for note in &estimate.notes {
+        println!("{note}");
     }
-    let discs = pts.discs(radius);
-    // Segments the run will see: the ray file's, or the tracer's expectation.
-    let segments_estimate =
-        detp::detp::memory::segments_per_photon(scene, args.max_bounces) * args.photons as f64;
-    let segments = match &args.rays {
-        Some(path) => std::fs::metadata(path)
-            .map(|m| m.len() as f64 / 45.0)
-            .unwrap_or(segments_estimate),
-        None => segments_estimate,
-    };
-    let method = match args.method {
-        MethodArg::Fixed(m) => m,
-        MethodArg::Auto => {
-            let choice = detp::detp::select::choose(
-                pts.mean_spacing(),
-                radius,
-                segments,
-                scene.bounding_radius(),
-                args.q,
-            );
-            println!("method auto: {} ({})", choice.method, choice.reason);
-            choice.method
-        }
-    };
-    let tracer = Tracer::new(scene, bvh);
-    let settings = TraceSettings {
-        photons: args.photons,
-        seed: args.seed,
-        max_bounces: args.max_bounces,
-    };
-    let device = bvh.device().clone();
-    let stream = method == Method::DiscEmbree && args.rays.is_none();
-    if args.rays.is_none() && tracer.emitters().is_empty() && args.photons > 0 {
-        return Err(Failure::Input(format!(
-            "{}: the scene has no lights and no emissive surfaces",
-            scene_path.display()
-        )));
+    if let Some(serde_json::Value::Object(inner)) = estimate.stats.remove("phases") {
+        phases.absorb(inner);
     }
-
-    let threads = rayon::current_num_threads();
-    if !stream && args.rays.is_none() {
-        check_memory(
-            &format!("storing the rays of {} photons", args.photons),
-            detp::detp::memory::ray_store_bytes(scene, args.photons, args.max_bounces),
-            args.memory_limit,
-            "lower --photons, or use --method disc-embree, which streams rays instead of storing them",
-        )?;
-    }
-    let index_advice = match method {
-        Method::DiscOctree => "lower --depth or --radius, or use --method disc-embree",
-        Method::SphereCache | Method::PhotonMap => "lower --photons",
-        _ => "use fewer points (--samples, --points)",
-    };
-    check_memory(
-        &format!("the {} index over {} points", method, discs.len()),
-        detp::detp::memory::index_bytes(
-            &detp::detp::memory::IndexPlan {
-                method,
-                points: discs.len(),
-                segments,
-                radius,
-                octree_depth: args.depth,
-                q: args.q,
-                threads,
-            },
-            scene,
-        ),
-        args.memory_limit,
-        index_advice,
-    )?;
-
-    let mut stats = serde_json::Map::new();
-    // Photons are dealt into interleaved batches: the irradiance is the mean of the batch
-    // estimates and its standard error their spread; --target-error stops early.
-    let mut sums = BatchSums::default();
-    let mut tests = 0u64;
-    let mut crossing_count = 0u64;
-    let enough = |sums: &BatchSums| {
-        args.target_error
-            .is_some_and(|t| sums.done() >= 4 && sums.p95_relative_error(radius) <= t)
-    };
-    let irradiance_and_error: (Vec<DVec3>, Vec<DVec3>) = if stream {
-        let disc_scene =
-            DiscScene::new(&device, discs).map_err(|e| Failure::Internal(e.to_string()))?;
-        phases.lap("index_build_seconds");
-        let bar = progress::bar(args.photons, "photons");
-        bar.set_prefix("tracing into discs");
-        let mut traced = TraceStats::default();
-        for b in 0..BATCHES as u64 {
-            let subset = PhotonSubset {
-                first: b,
-                step: BATCHES as u64,
-            };
-            let (c, trace) =
-                disc_index::estimate_streaming(&tracer, &settings, &disc_scene, subset, &|n| {
-                    bar.inc(n)
-                });
-            traced.add(&trace);
-            tests += c.tests;
-            crossing_count += c.crossings;
-            sums.push(c.power);
-            if enough(&sums) {
-                break;
-            }
-        }
-        bar.finish_and_clear();
-        phases.lap("trace_and_query_seconds");
-        stats.insert("streamed".into(), json!(true));
-        stats.insert("segments".into(), json!(traced.segments));
-        stats.insert("photons".into(), json!(traced.photons));
-        stats.insert("ray_memory_bytes".into(), json!(0));
-        sums.irradiance(radius)
-    } else {
-        let rays: RaySet = match &args.rays {
-            Some(path) => {
-                let (header, rays) = read_ray_file(path).map_err(input)?;
-                if header.scene_hash != scene.content_hash() {
-                    return Err(Failure::Input(format!(
-                        "{}: these rays were traced in another scene (or another version of {})",
-                        path.display(),
-                        scene_path.display()
-                    )));
-                }
-                stats.insert("photons".into(), json!(header.photons));
-                rays
-            }
-            None => {
-                let bar = progress::bar(args.photons, "photons");
-                bar.set_prefix("tracing");
-                let (rays, trace) = trace_photons(&tracer, &settings, &|n| bar.inc(n));
-                bar.finish_and_clear();
-                stats.insert("photons".into(), json!(trace.photons));
-                rays
-            }
-        };
-        phases.lap("trace_seconds");
-        stats.insert("segments".into(), json!(rays.len()));
-        stats.insert("ray_memory_bytes".into(), json!(rays.memory_bytes()));
-        if method == Method::PhotonMap {
-            let map = PhotonMap::build(&rays);
-            phases.lap("index_build_seconds");
-            let e = map.irradiance(&rays, &pts.positions, &pts.normals, args.k);
-            phases.lap("query_seconds");
-            stats.insert("landings".into(), json!(map.landings()));
-            stats.insert("k".into(), json!(args.k));
-            // k nearest neighbours do not add up over batches: no standard error.
-            let zero = vec![DVec3::ZERO; e.len()];
-            (e, zero)
-        } else {
-            let method_settings = MethodSettings {
-                q: args.q,
-                octree_depth: args.depth,
-                scene_radius: scene.bounding_radius(),
-            };
-            let built = BuiltMethod::build(method, &discs, &method_settings, &device)
-                .map_err(|e| Failure::Internal(e.to_string()))?;
-            phases.lap("index_build_seconds");
-            let batches = detp::detp::batches::split(&rays);
-            drop(rays);
-            let mut report = None;
-            for batch in &batches {
-                let (c, r) = built.query(batch, false);
-                tests += c.tests;
-                crossing_count += c.crossings;
-                sums.push(c.power);
-                report = Some(r);
-                if enough(&sums) {
-                    break;
-                }
-            }
-            phases.lap("query_seconds");
-            let index = match report {
-                Some(IndexReport::SphereCache(s)) => {
-                    json!({"spheres": s.spheres, "capped": s.capped, "rebuilds": s.rebuilds,
-                    "sphere_tests": s.sphere_tests, "peak_chain_segments": s.peak_chain_segments})
-                }
-                Some(IndexReport::DiscEmbree { discs }) => json!({"discs": discs}),
-                Some(IndexReport::DiscOctree {
-                    depth,
-                    nodes,
-                    references,
-                    bytes,
-                }) => {
-                    json!({"depth": depth, "nodes": nodes, "references": references, "memory_bytes": bytes})
-                }
-                _ => json!({}),
-            };
-            stats.insert("index".into(), index);
-            sums.irradiance(radius)
-        }
-    };
-    let (irradiance, standard_error) = irradiance_and_error;
-    if method.is_detp() {
-        stats.insert("ray_disc_tests".into(), json!(tests));
-        stats.insert("crossings".into(), json!(crossing_count));
-        stats.insert("batches".into(), json!(sums.done()));
-        stats.insert(
-            "photons_used".into(),
-            json!(args.photons as f64 * sums.done() as f64 / BATCHES as f64),
-        );
-        stats.insert(
-            "p95_relative_standard_error".into(),
-            json!(sums.p95_relative_error(radius)),
-        );
-    }
-
-    stats.insert("method".into(), json!(method.name()));
-    stats.insert("radius_m".into(), json!(radius));
-    stats.insert("seed".into(), json!(args.seed));
-    stats.insert("q".into(), json!(args.q));
-    stats.insert("threads".into(), json!(rayon::current_num_threads()));
-    Ok(Estimate {
-        irradiance,
-        standard_error,
-        method,
-        radius,
-        stats,
-    })
+    Ok(estimate)
 }
 
 /// Writes run statistics as pretty JSON.

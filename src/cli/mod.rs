@@ -281,14 +281,31 @@ struct EstimationFlags {
     /// photon-map (Jensen's k nearest landings, the baseline), or auto (chosen from
     /// r = Δx/d and the sphere cache's inner-sphere size; printed with the reason).
     #[arg(long, default_value = "auto", value_parser = parse_method)]
-    method: irradiance::MethodArg,
+    method: detp::estimate::MethodChoice,
     /// Photons to trace (ignored with --rays).
     #[arg(long, default_value = "1e5", value_parser = parse_count)]
     photons: u64,
     /// Disc radius d: metres (0.01), a percentage of the scene's bounding-box diagonal (1%),
-    /// or auto (half the mean distance between neighbouring points, §2.1).
-    #[arg(long, default_value = "1%")]
+    /// or auto: from the photon density, for about 400·(N/10⁶)^(2/3) crossings per disc,
+    /// so d shrinks as N^(-1/6) and the error keeps falling with more photons.
+    #[arg(long, default_value = "auto")]
     radius: detp::detp::points::Radius,
+    /// Direct light: shadow-rays (exact for point, spot and directional lights, sampled
+    /// for emissive surfaces; DETP then counts only light that has bounced) or detp (the
+    /// paper's pure estimator: DETP counts all light).
+    #[arg(long, default_value = "shadow-rays", value_parser = parse_direct)]
+    direct: detp::estimate::DirectMode,
+    /// With --direct shadow-rays: samples of the emissive surfaces per point, or auto
+    /// (rounds of 8 until the relative standard error is below 0.5 %, 32 to 1024).
+    #[arg(long, default_value = "auto", value_parser = parse_direct_samples)]
+    direct_samples: detp::estimate::direct::DirectSamples,
+    /// Clip each disc by the geometry around it (on), or use the paper's whole disc (off).
+    #[arg(long, default_value = "on", value_parser = parse_switch, action = clap::ArgAction::Set)]
+    clip: bool,
+    /// Sectors a clipped disc is cut into: one ray per sector in the tangent plane gives
+    /// its free radius.
+    #[arg(long, default_value_t = detp::detp::clip::DEFAULT_SECTORS, value_parser = clap::value_parser!(u32).range(1..=4096))]
+    clip_sectors: u32,
     /// Random seed for photons and --samples; the same seed gives the same result at any
     /// thread count.
     #[arg(long, default_value_t = 1)]
@@ -318,19 +335,22 @@ struct EstimationFlags {
 }
 
 impl EstimationFlags {
-    fn estimation(self, memory_limit: u64) -> irradiance::Estimation {
-        irradiance::Estimation {
+    fn estimation(self, memory_limit: u64) -> detp::estimate::Options {
+        detp::estimate::Options {
             method: self.method,
             photons: self.photons,
             radius: self.radius,
             seed: self.seed,
             max_bounces: self.max_bounces,
             q: self.q,
-            depth: self.depth.0,
+            octree_depth: self.depth.0,
             k: self.k as usize,
             rays: self.rays,
             memory_limit,
             target_error: self.target_error,
+            direct: self.direct,
+            direct_samples: self.direct_samples,
+            clip_sectors: if self.clip { self.clip_sectors } else { 0 },
         }
     }
 }
@@ -445,11 +465,46 @@ struct CompareFlags {
     load: LoadFlags,
 }
 
-fn parse_method(text: &str) -> Result<irradiance::MethodArg, String> {
+fn parse_method(text: &str) -> Result<detp::estimate::MethodChoice, String> {
     if text == "auto" {
-        Ok(irradiance::MethodArg::Auto)
+        Ok(detp::estimate::MethodChoice::Auto)
     } else {
-        text.parse().map(irradiance::MethodArg::Fixed)
+        text.parse().map(detp::estimate::MethodChoice::Fixed)
+    }
+}
+
+/// `--direct`: shadow-rays or detp.
+fn parse_direct(text: &str) -> Result<detp::estimate::DirectMode, String> {
+    match text {
+        "shadow-rays" => Ok(detp::estimate::DirectMode::ShadowRays),
+        "detp" => Ok(detp::estimate::DirectMode::Detp),
+        _ => Err(format!(
+            "'{text}' is not a direct-light mode: shadow-rays or detp"
+        )),
+    }
+}
+
+/// `--direct-samples`: auto or a count.
+fn parse_direct_samples(text: &str) -> Result<detp::estimate::direct::DirectSamples, String> {
+    if text == "auto" {
+        return Ok(detp::estimate::direct::DirectSamples::Auto);
+    }
+    match parse_count(text) {
+        Ok(n) if (1..=1 << 20).contains(&n) => {
+            Ok(detp::estimate::direct::DirectSamples::Fixed(n as u32))
+        }
+        _ => Err(format!(
+            "'{text}' is not a sample count: give 1 to 1048576, or auto"
+        )),
+    }
+}
+
+/// `--clip`: on or off.
+fn parse_switch(text: &str) -> Result<bool, String> {
+    match text {
+        "on" => Ok(true),
+        "off" => Ok(false),
+        _ => Err(format!("'{text}': give on or off")),
     }
 }
 
@@ -522,25 +577,18 @@ fn parse_memory(text: &str) -> Result<u64, String> {
     Ok((x * scale as f64) as u64)
 }
 
-/// Formats bytes for messages.
-pub fn human_bytes(bytes: f64) -> String {
-    if bytes >= 1e9 {
-        format!("{:.1} GB", bytes / 1e9)
-    } else {
-        format!("{:.1} MB", bytes / 1e6)
-    }
-}
-
 /// Refuses an allocation estimated above the limit, saying what to change.
 pub fn check_memory(what: &str, bytes: f64, limit: u64, advice: &str) -> Result<(), Failure> {
-    if bytes > limit as f64 {
-        return Err(Failure::Input(format!(
-            "{what} would need about {}, above --max-memory {}; {advice}",
-            human_bytes(bytes),
-            human_bytes(limit as f64)
-        )));
+    detp::estimate::check_memory(what, bytes, limit, advice).map_err(Failure::from)
+}
+
+impl From<detp::estimate::EstimateError> for Failure {
+    fn from(e: detp::estimate::EstimateError) -> Failure {
+        match e {
+            detp::estimate::EstimateError::Input(m) => Failure::Input(m),
+            detp::estimate::EstimateError::Internal(m) => Failure::Internal(m),
+        }
     }
-    Ok(())
 }
 
 /// A failure with the exit status it maps to.

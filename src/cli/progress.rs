@@ -39,3 +39,38 @@ pub fn styled(total: u64, template: &str) -> ProgressBar {
     }
     bar
 }
+
+/// Draws the library pipeline's phases ([`detp::estimate::Progress`]) as one bar each.
+#[derive(Default)]
+pub struct PhaseBars {
+    current: std::sync::Mutex<Option<ProgressBar>>,
+}
+
+impl PhaseBars {
+    pub fn report(&self, event: detp::estimate::Progress) {
+        use detp::estimate::Progress;
+        let Ok(mut current) = self.current.lock() else {
+            return;
+        };
+        match event {
+            Progress::Begin { phase, total, unit } => {
+                if let Some(old) = current.take() {
+                    old.finish_and_clear();
+                }
+                let b = bar(total, unit);
+                b.set_prefix(phase.to_string());
+                *current = Some(b);
+            }
+            Progress::Advance(n) => {
+                if let Some(b) = current.as_ref() {
+                    b.inc(n);
+                }
+            }
+            Progress::End => {
+                if let Some(old) = current.take() {
+                    old.finish_and_clear();
+                }
+            }
+        }
+    }
+}

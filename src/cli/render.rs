@@ -2,8 +2,9 @@
 //! optional PNG preview.
 
 use super::commands::{build_bvh, load_scene};
-use super::irradiance::{estimate, write_stats, Estimation, PhaseClock};
+use super::irradiance::{estimate, write_stats};
 use super::{check_memory, Failure};
+use detp::estimate::{Options, PhaseClock};
 use detp::output::image::{self, Precision};
 use detp::render::{self, View, VisibleVertices};
 use detp::scene::{Projection, Scene};
@@ -25,7 +26,7 @@ pub struct RenderArgs {
     pub preview: Option<PathBuf>,
     pub exposure: Option<f32>,
     pub stats: Option<PathBuf>,
-    pub estimation: Estimation,
+    pub estimation: Options,
     pub allow_external_files: bool,
 }
 
@@ -147,14 +148,7 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
 
     let (radiance, estimate, points) = if args.at_pixels {
         let (points, of_pixel) = render::hit_points(mesh, &hits);
-        let e = estimate(
-            &args.scene,
-            &scene,
-            &bvh,
-            &points,
-            &args.estimation,
-            &mut phases,
-        )?;
+        let e = estimate(&scene, &bvh, &points, &args.estimation, &mut phases)?;
         (
             render::radiance_at_hits(mesh, &hits, &of_pixel, &e.irradiance),
             e,
@@ -162,14 +156,7 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
         )
     } else {
         let visible = VisibleVertices::of(mesh, &hits);
-        let e = estimate(
-            &args.scene,
-            &scene,
-            &bvh,
-            &visible.points,
-            &args.estimation,
-            &mut phases,
-        )?;
+        let e = estimate(&scene, &bvh, &visible.points, &args.estimation, &mut phases)?;
         (
             visible.radiance(mesh, &hits, &e.irradiance),
             e,

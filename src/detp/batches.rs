@@ -4,22 +4,34 @@
 //! A point's irradiance is the mean of its batch estimates, its standard error their
 //! spread over √k; with all batches done the mean is the whole run's estimate.
 
-use crate::photon::RaySet;
+use crate::photon::{PhotonSubset, RaySet};
 use glam::DVec3;
 
 /// Batches per run.
 pub const BATCHES: usize = 16;
 
-/// Splits stored rays by photon into the batches (every photon's path starts with its
-/// one depth-0 segment), each keeping segment order.
-pub fn split(rays: &RaySet) -> Vec<RaySet> {
+/// The photons of batch `b`.
+pub fn subset(b: usize) -> PhotonSubset {
+    PhotonSubset {
+        first: b as u64,
+        step: BATCHES as u64,
+    }
+}
+
+/// Splits stored rays (every segment of every photon, as a ray file holds them) by photon
+/// into the batches (every photon's path starts with its one depth-0 segment), each
+/// keeping segment order and only the segments of depth `min_depth` or more: what
+/// [`crate::photon::trace_subset`] gives for [`subset`]`(b)`.
+pub fn split(rays: &RaySet, min_depth: u8) -> Vec<RaySet> {
     let mut out: Vec<RaySet> = (0..BATCHES).map(|_| RaySet::default()).collect();
     let mut photon = usize::MAX;
     for s in rays.iter() {
         if s.depth == 0 {
             photon = photon.wrapping_add(1);
         }
-        out[photon % BATCHES].push(&s);
+        if s.depth >= min_depth {
+            out[photon % BATCHES].push(&s);
+        }
     }
     out
 }
@@ -40,18 +52,21 @@ impl BatchSums {
         self.sums.len()
     }
 
-    /// Irradiance and standard error per point (W/m²) from the batches done so far.
-    pub fn irradiance(&self, radius: f32) -> (Vec<DVec3>, Vec<DVec3>) {
+    /// Irradiance and standard error per point (W/m²) from the batches done so far, each
+    /// point's power over its support's area (m²); a point of area 0 reads 0.
+    pub fn irradiance(&self, areas: &[f64]) -> (Vec<DVec3>, Vec<DVec3>) {
         let k = self.sums.len();
         let points = self.sums.first().map_or(0, Vec::len);
-        let area = std::f64::consts::PI * f64::from(radius) * f64::from(radius);
-        let scale = BATCHES as f64 / area;
         let mut e = vec![DVec3::ZERO; points];
         let mut se = vec![DVec3::ZERO; points];
         if k == 0 {
             return (e, se);
         }
         for p in 0..points {
+            if areas[p] <= 0.0 {
+                continue;
+            }
+            let scale = BATCHES as f64 / areas[p];
             let estimates: Vec<DVec3> = self.sums.iter().map(|b| b[p] * scale).collect();
             let mean = estimates.iter().copied().sum::<DVec3>() / k as f64;
             e[p] = mean;
@@ -66,23 +81,22 @@ impl BatchSums {
         }
         (e, se)
     }
+}
 
-    /// The 95th percentile, over points with irradiance, of the relative standard error
-    /// (on the mean of the channels).
-    pub fn p95_relative_error(&self, radius: f32) -> f64 {
-        let (e, se) = self.irradiance(radius);
-        let mut rel: Vec<f64> = e
-            .iter()
-            .zip(&se)
-            .filter(|(e, _)| e.element_sum() > 0.0)
-            .map(|(e, se)| se.element_sum() / e.element_sum())
-            .collect();
-        if rel.is_empty() {
-            return 0.0;
-        }
-        rel.sort_by(f64::total_cmp);
-        rel[((rel.len() as f64 * 0.95) as usize).min(rel.len() - 1)]
+/// The 95th percentile, over points with irradiance, of the relative standard error (on
+/// the mean of the channels).
+pub fn p95_relative_error(e: &[DVec3], se: &[DVec3]) -> f64 {
+    let mut rel: Vec<f64> = e
+        .iter()
+        .zip(se)
+        .filter(|(e, _)| e.element_sum() > 0.0)
+        .map(|(e, se)| se.element_sum() / e.element_sum())
+        .collect();
+    if rel.is_empty() {
+        return 0.0;
     }
+    rel.sort_by(f64::total_cmp);
+    rel[((rel.len() as f64 * 0.95) as usize).min(rel.len() - 1)]
 }
 
 #[cfg(test)]
@@ -107,7 +121,7 @@ mod tests {
                 });
             }
         }
-        let batches = split(&rays);
+        let batches = split(&rays, 0);
         assert_eq!(batches.iter().map(RaySet::len).sum::<usize>(), rays.len());
         for (b, set) in batches.iter().enumerate() {
             for s in set.iter() {
@@ -122,8 +136,7 @@ mod tests {
         for b in 0..4 {
             sums.push(vec![DVec3::splat(f64::from(b))]);
         }
-        let radius = (1.0 / std::f64::consts::PI).sqrt() as f32;
-        let (e, se) = sums.irradiance(radius);
+        let (e, se) = sums.irradiance(&[1.0]);
         // Estimates 16·b for b = 0..3: mean 24, sample sd 16·1.29, SE sd/2.
         assert!((e[0].x - 24.0).abs() < 1e-4);
         let sd = 16.0 * (5.0f64 / 3.0).sqrt();

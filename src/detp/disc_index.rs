@@ -7,9 +7,10 @@
 //! applied in order, so every disc sums its crossings in increasing segment order — the
 //! result is the same at any thread count, and the same as the point-major methods'.
 
+use super::clip::DiscSupport;
 use super::{apply_in_segment_order, Crossings, SEGMENT_BLOCK};
 use crate::embree::DiscScene;
-use crate::photon::{RaySet, TraceSettings, TraceStats, Tracer, TRACE_CHUNK};
+use crate::photon::{PhotonSubset, RaySet, TraceSettings, TraceStats, Tracer, TRACE_CHUNK};
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
@@ -20,12 +21,18 @@ fn window() -> usize {
     4 * rayon::current_num_threads()
 }
 
-pub fn estimate(rays: &RaySet, scene: &DiscScene, record_pairs: bool) -> Crossings {
+pub fn estimate(
+    rays: &RaySet,
+    scene: &DiscScene,
+    support: &DiscSupport,
+    record_pairs: bool,
+) -> Crossings {
     let mut out = Crossings {
         power: vec![DVec3::ZERO; scene.discs().len()],
         pairs: record_pairs.then(Vec::new),
         ..Crossings::default()
     };
+    let discs = scene.discs();
     let blocks = rays.len().div_ceil(SEGMENT_BLOCK);
     for window in (0..blocks).collect::<Vec<_>>().chunks(window()) {
         let lists: Vec<(Vec<(u32, u32)>, u64)> = window
@@ -39,7 +46,10 @@ pub fn estimate(rays: &RaySet, scene: &DiscScene, record_pairs: bool) -> Crossin
                     let direction = Vec3::new(rays.dir_x[s], rays.dir_y[s], rays.dir_z[s]);
                     tests +=
                         u64::from(scene.crossings(origin, direction, rays.t_end[s], &mut |d| {
-                            list.push((d, s as u32))
+                            let disc = &discs[d as usize];
+                            if support.admits(d as usize, disc, origin, direction) {
+                                list.push((d, s as u32))
+                            }
                         }));
                 }
                 (list, tests)
@@ -55,40 +65,23 @@ pub fn estimate(rays: &RaySet, scene: &DiscScene, record_pairs: bool) -> Crossin
     out
 }
 
-/// Which photons of a run to trace: indices `first`, `first + step`, … below the run's
-/// photon count (the photon batches of `detp::batches` are such subsets).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct PhotonSubset {
-    pub first: u64,
-    pub step: u64,
-}
-
-impl PhotonSubset {
-    pub const ALL: PhotonSubset = PhotonSubset { first: 0, step: 1 };
-
-    /// How many of `photons` indices the subset holds.
-    pub fn len(&self, photons: u64) -> u64 {
-        if self.first >= photons {
-            0
-        } else {
-            (photons - self.first).div_ceil(self.step.max(1))
-        }
-    }
-}
-
 /// One photon chunk's crossings (disc, segment power) in segment order, its ray–disc
 /// tests and its tracing counts.
 type StreamedChunk = (Vec<(u32, Vec3)>, u64, TraceStats);
 
-/// Traces photons and feeds each segment straight into the disc BVH: no ray is stored.
-/// Gives bit for bit the power of [`estimate`] on the rays `trace_photons` would store.
+/// Traces photons and feeds each segment of bounce depth `min_depth` or more straight
+/// into the disc BVH: no ray is stored. Gives bit for bit the power of [`estimate`] on the
+/// rays [`crate::photon::trace_subset`] would store.
 pub fn estimate_streaming(
     tracer: &Tracer,
     settings: &TraceSettings,
     scene: &DiscScene,
+    support: &DiscSupport,
     subset: PhotonSubset,
+    min_depth: u8,
     progress: &(dyn Fn(u64) + Sync),
 ) -> (Crossings, TraceStats) {
+    let discs = scene.discs();
     let mut out = Crossings {
         power: vec![DVec3::ZERO; scene.discs().len()],
         ..Crossings::default()
@@ -107,11 +100,19 @@ pub fn estimate_streaming(
                 let mut stats = TraceStats::default();
                 for index in range.map(|k| subset.first + k * subset.step) {
                     let photon = tracer.trace_photon(index, settings, &mut |seg| {
+                        if seg.depth < min_depth {
+                            return;
+                        }
                         tests += u64::from(scene.crossings(
                             seg.origin,
                             seg.direction,
                             seg.t_end,
-                            &mut |d| list.push((d, seg.power)),
+                            &mut |d| {
+                                let disc = &discs[d as usize];
+                                if support.admits(d as usize, disc, seg.origin, seg.direction) {
+                                    list.push((d, seg.power))
+                                }
+                            },
                         ));
                     });
                     stats.add(&photon);

@@ -6,12 +6,15 @@
 //! in the paper's octree (`octree`, §4.2) — all call the one kernel in
 //! [`crate::geom::disc`], and every disc sums its crossing segments' power in f64 in
 //! increasing segment order whatever the method or thread count, so they agree bit for
-//! bit. `photon_map` is Jensen's classical estimator, the baseline DETP is compared with.
+//! bit. Each disc's support is the whole disc (the paper's) or the disc clipped by the
+//! geometry around it (`clip`); the support test runs after the kernel in every method.
+//! `photon_map` is Jensen's classical estimator, the baseline DETP is compared with.
 //!
 //! This layer uses `photon` (segments), `embree` (the disc BVH) and `geom`; it writes no
 //! files and prints nothing.
 
 pub mod batches;
+pub mod clip;
 pub mod disc_index;
 pub mod memory;
 pub mod morton;
@@ -99,10 +102,14 @@ pub struct Crossings {
 }
 
 impl Crossings {
-    /// Irradiance (W/m²) per disc: power over πd².
-    pub fn irradiance(&self, radius: f32) -> Vec<DVec3> {
-        let area = std::f64::consts::PI * f64::from(radius) * f64::from(radius);
-        self.power.iter().map(|p| *p / area).collect()
+    /// Irradiance (W/m²) per disc: power over its support's area (πd² for whole discs;
+    /// 0 where the area is 0).
+    pub fn irradiance(&self, support: &clip::DiscSupport) -> Vec<DVec3> {
+        self.power
+            .iter()
+            .zip(support.areas())
+            .map(|(p, &a)| if a > 0.0 { *p / a } else { DVec3::ZERO })
+            .collect()
     }
 
     /// The pairs sorted, for comparing methods.
@@ -140,16 +147,18 @@ pub enum IndexReport {
     },
 }
 
-/// Runs a DETP method on stored rays. `record_pairs` keeps every (segment, disc) crossing.
+/// Runs a DETP method on stored rays. `record_pairs` keeps every (segment, disc) crossing
+/// within the discs' support.
 pub fn estimate(
     method: Method,
     rays: &RaySet,
     discs: &[Disc],
+    support: &clip::DiscSupport,
     settings: &MethodSettings,
     device: &Device,
     record_pairs: bool,
 ) -> Result<(Crossings, IndexReport), EmbreeError> {
-    Ok(estimate_timed(method, rays, discs, settings, device, record_pairs)?.0)
+    Ok(estimate_timed(method, rays, discs, support, settings, device, record_pairs)?.0)
 }
 
 /// Seconds spent building a method's index and answering its queries.
@@ -161,7 +170,12 @@ pub struct PhaseTimes {
 
 /// A DETP method ready to answer queries: its index built once over the discs, reusable
 /// for several sets of rays (the photon batches of `batches`).
-pub enum BuiltMethod<'a> {
+pub struct BuiltMethod<'a> {
+    index: MethodIndex<'a>,
+    support: &'a clip::DiscSupport,
+}
+
+enum MethodIndex<'a> {
     Raw(&'a [Disc]),
     SphereCache(&'a [Disc], sphere_cache::SphereCacheSettings),
     DiscEmbree(DiscScene),
@@ -172,52 +186,61 @@ impl<'a> BuiltMethod<'a> {
     pub fn build(
         method: Method,
         discs: &'a [Disc],
+        support: &'a clip::DiscSupport,
         settings: &MethodSettings,
         device: &Device,
     ) -> Result<BuiltMethod<'a>, EmbreeError> {
-        Ok(match method {
-            Method::Raw => BuiltMethod::Raw(discs),
-            Method::SphereCache => BuiltMethod::SphereCache(
+        let index = match method {
+            Method::Raw => MethodIndex::Raw(discs),
+            Method::SphereCache => MethodIndex::SphereCache(
                 discs,
                 sphere_cache::SphereCacheSettings {
                     q: settings.q,
                     scene_radius: settings.scene_radius,
                 },
             ),
-            Method::DiscEmbree => BuiltMethod::DiscEmbree(DiscScene::new(device, discs.to_vec())?),
+            Method::DiscEmbree => MethodIndex::DiscEmbree(DiscScene::new(device, discs.to_vec())?),
             Method::DiscOctree => {
-                BuiltMethod::DiscOctree(discs, octree::Octree::build(discs, settings.octree_depth))
+                MethodIndex::DiscOctree(discs, octree::Octree::build(discs, settings.octree_depth))
             }
             Method::PhotonMap => {
                 return Err(EmbreeError::Input(
                     "photon-map is not a DETP method; use photon_map::PhotonMap".into(),
                 ))
             }
-        })
+        };
+        Ok(BuiltMethod { index, support })
     }
 
-    /// The crossings of `rays` with the discs, and what the method built or used.
+    /// The crossings of `rays` with the discs' supports, and what the method built or used.
     pub fn query(&self, rays: &RaySet, record_pairs: bool) -> (Crossings, IndexReport) {
-        match self {
-            BuiltMethod::Raw(discs) => (raw::estimate(rays, discs, record_pairs), IndexReport::Raw),
-            BuiltMethod::SphereCache(discs, cache) => {
-                let (c, stats) = sphere_cache::estimate(rays, discs, cache, record_pairs);
+        let support = self.support;
+        match &self.index {
+            MethodIndex::Raw(discs) => (
+                raw::estimate(rays, discs, support, record_pairs),
+                IndexReport::Raw,
+            ),
+            MethodIndex::SphereCache(discs, cache) => {
+                let (c, stats) = sphere_cache::estimate(rays, discs, cache, support, record_pairs);
                 (c, IndexReport::SphereCache(stats))
             }
-            BuiltMethod::DiscEmbree(scene) => (
-                disc_index::estimate(rays, scene, record_pairs),
+            MethodIndex::DiscEmbree(scene) => (
+                disc_index::estimate(rays, scene, support, record_pairs),
                 IndexReport::DiscEmbree {
                     discs: scene.discs().len(),
                 },
             ),
-            BuiltMethod::DiscOctree(discs, tree) => {
+            MethodIndex::DiscOctree(discs, tree) => {
                 let report = IndexReport::DiscOctree {
                     depth: tree.depth(),
                     nodes: tree.node_count(),
                     references: tree.references(),
                     bytes: tree.memory_bytes(),
                 };
-                (octree::estimate(rays, discs, tree, record_pairs), report)
+                (
+                    octree::estimate(rays, discs, tree, support, record_pairs),
+                    report,
+                )
             }
         }
     }
@@ -228,12 +251,13 @@ pub fn estimate_timed(
     method: Method,
     rays: &RaySet,
     discs: &[Disc],
+    support: &clip::DiscSupport,
     settings: &MethodSettings,
     device: &Device,
     record_pairs: bool,
 ) -> Result<((Crossings, IndexReport), PhaseTimes), EmbreeError> {
     let start = Instant::now();
-    let built = BuiltMethod::build(method, discs, settings, device)?;
+    let built = BuiltMethod::build(method, discs, support, settings, device)?;
     let build = start.elapsed().as_secs_f64();
     let result = built.query(rays, record_pairs);
     Ok((

@@ -8,6 +8,7 @@
 //! A segment walks the tree front to back (children in the order fixed by its direction's
 //! signs), collects the discs of the leaves it passes, and tests each once with the kernel.
 
+use super::clip::DiscSupport;
 use super::{apply_in_segment_order, Crossings, SEGMENT_BLOCK};
 use crate::geom::disc::{crosses, Disc};
 use crate::photon::RaySet;
@@ -199,7 +200,13 @@ impl Octree {
     }
 }
 
-pub fn estimate(rays: &RaySet, discs: &[Disc], tree: &Octree, record_pairs: bool) -> Crossings {
+pub fn estimate(
+    rays: &RaySet,
+    discs: &[Disc],
+    tree: &Octree,
+    support: &DiscSupport,
+    record_pairs: bool,
+) -> Crossings {
     assert_eq!(
         discs.len(),
         tree.disc_count,
@@ -227,7 +234,10 @@ pub fn estimate(rays: &RaySet, discs: &[Disc], tree: &Octree, record_pairs: bool
                 candidates.dedup();
                 tests += candidates.len() as u64;
                 for &d in &candidates {
-                    if crosses(origin, direction, rays.t_end[s], &discs[d as usize]) {
+                    let disc = &discs[d as usize];
+                    if crosses(origin, direction, rays.t_end[s], disc)
+                        && support.admits(d as usize, disc, origin, direction)
+                    {
                         list.push((d, s as u32));
                     }
                 }

@@ -1,5 +1,6 @@
 //! `raw`: every segment against every disc, O(nR·nP) — the exactness oracle.
 
+use super::clip::DiscSupport;
 use super::scan::{scan, SegmentSlices};
 use super::Crossings;
 use crate::geom::disc::Disc;
@@ -7,15 +8,24 @@ use crate::photon::RaySet;
 use glam::DVec3;
 use rayon::prelude::*;
 
-pub fn estimate(rays: &RaySet, discs: &[Disc], record_pairs: bool) -> Crossings {
+pub fn estimate(
+    rays: &RaySet,
+    discs: &[Disc],
+    support: &DiscSupport,
+    record_pairs: bool,
+) -> Crossings {
     let slices = SegmentSlices::of(rays);
     let per_disc: Vec<(DVec3, u64, Vec<u32>)> = discs
         .par_iter()
-        .map(|disc| {
+        .enumerate()
+        .map(|(d, disc)| {
             let mut power = DVec3::ZERO;
             let mut count = 0u64;
             let mut list = Vec::new();
             scan(&slices, disc, |i| {
+                if !support.admits(d, disc, rays.origin(i), rays.direction(i)) {
+                    return;
+                }
                 power += rays.power_f64(i);
                 count += 1;
                 if record_pairs {

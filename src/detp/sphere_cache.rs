@@ -17,6 +17,7 @@
 //! Parallel over fixed runs of the sorted points (their size depends only on the point
 //! count, never on the thread count); each run builds its own chain.
 
+use super::clip::DiscSupport;
 use super::scan::{scan, SegmentSlices};
 use super::{morton, Crossings};
 use crate::geom::disc::Disc;
@@ -185,6 +186,7 @@ pub fn estimate(
     rays: &RaySet,
     discs: &[Disc],
     settings: &SphereCacheSettings,
+    support: &DiscSupport,
     record_pairs: bool,
 ) -> (Crossings, SphereCacheStats) {
     let radius = discs.first().map_or(0.0, |d| d.radius);
@@ -244,6 +246,9 @@ pub fn estimate(
                 let mut list = Vec::new();
                 scan(&slices, disc, |i| {
                     let s = index.map_or(i, |idx| idx[i] as usize);
+                    if !support.admits(d as usize, disc, rays.origin(s), rays.direction(s)) {
+                        return;
+                    }
                     power += rays.power_f64(s);
                     count += 1;
                     if record_pairs {

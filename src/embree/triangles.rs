@@ -143,4 +143,12 @@ impl TriangleScene {
         // SAFETY: `self.raw` is committed and alive while `self` is.
         unsafe { version::intersect1(self.raw, origin, direction, t_near, t_far) }
     }
+
+    /// Whether any triangle lies on `origin + t·direction` for t in (`t_near`, `t_far`):
+    /// a shadow ray, cheaper than a closest hit since traversal stops at the first hit.
+    #[inline]
+    pub fn occluded(&self, origin: Vec3, direction: Vec3, t_near: f32, t_far: f32) -> bool {
+        // SAFETY: `self.raw` is committed and alive while `self` is.
+        unsafe { version::occluded1(self.raw, origin, direction, t_near, t_far) }
+    }
 }

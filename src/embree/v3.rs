@@ -110,3 +110,25 @@ pub unsafe fn intersect1(
         v: rayhit.hit.v,
     })
 }
+
+/// Whether anything lies on the ray `origin + t·direction`, t in (`t_near`, `t_far`):
+/// `rtcOccluded1`, which stops at the first hit found (Embree marks it by setting tfar
+/// to −∞).
+///
+/// # Safety
+/// `scene` must be a committed, live scene.
+#[inline]
+pub unsafe fn occluded1(
+    scene: ffi::RTCScene,
+    origin: Vec3,
+    direction: Vec3,
+    t_near: f32,
+    t_far: f32,
+) -> bool {
+    let mut ray = empty_rayhit(origin, direction, t_near, t_far).ray;
+    let mut context = intersect_context();
+    // SAFETY: the caller guarantees a committed live scene; `context` and `ray` are valid,
+    // exclusively borrowed and outlive the call, which does not retain them.
+    unsafe { ffi::rtcOccluded1(scene, &mut context, &mut ray) };
+    ray.tfar == f32::NEG_INFINITY
+}

@@ -125,3 +125,33 @@ pub unsafe fn intersect1(
         v: rayhit.hit.v,
     })
 }
+
+/// Whether anything lies on the ray `origin + t·direction`, t in (`t_near`, `t_far`):
+/// `rtcOccluded1`, which stops at the first hit found (Embree marks it by setting tfar
+/// to −∞).
+///
+/// # Safety
+/// `scene` must be a committed, live scene.
+#[inline]
+pub unsafe fn occluded1(
+    scene: ffi::RTCScene,
+    origin: Vec3,
+    direction: Vec3,
+    t_near: f32,
+    t_far: f32,
+) -> bool {
+    let mut ray = empty_rayhit(origin, direction, t_near, t_far).ray;
+    let mut context = new_query_context();
+    // `rtcInitOccludedArguments`, inline in C.
+    let mut args = ffi::RTCOccludedArguments {
+        flags: ffi::RTCRayQueryFlags::RTC_RAY_QUERY_FLAG_INCOHERENT,
+        feature_mask: ffi::RTCFeatureFlags::RTC_FEATURE_FLAG_ALL,
+        context: &mut context,
+        filter: None,
+        occluded: None,
+    };
+    // SAFETY: the caller guarantees a committed live scene; `ray`, `context` and `args`
+    // are valid, exclusively borrowed and outlive the call, which does not retain them.
+    unsafe { ffi::rtcOccluded1(scene, &mut ray, &mut args) };
+    ray.tfar == f32::NEG_INFINITY
+}

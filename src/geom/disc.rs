@@ -41,6 +41,29 @@ impl Disc {
     }
 }
 
+/// Where the segment's line meets the disc's plane: `(cosine, t, p)` with cosine =
+/// dot(direction, n), t the parameter along the segment and p the meeting point relative
+/// to the centre. The kernel and the clipped-support test both take the point from here,
+/// so they see the same bits.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn plane_meeting(
+    ox: f32,
+    oy: f32,
+    oz: f32,
+    dx: f32,
+    dy: f32,
+    dz: f32,
+    disc: &Disc,
+) -> (f32, f32, [f32; 3]) {
+    let (cx, cy, cz) = (ox - disc.centre.x, oy - disc.centre.y, oz - disc.centre.z);
+    let (nx, ny, nz) = (disc.normal.x, disc.normal.y, disc.normal.z);
+    let cosine = dx * nx + dy * ny + dz * nz;
+    let height = cx * nx + cy * ny + cz * nz;
+    let t = height / -cosine;
+    (cosine, t, [cx + t * dx, cy + t * dy, cz + t * dz])
+}
+
 /// Whether the segment crosses the disc (see the module documentation). Scalar inputs so
 /// that structure-of-arrays loops can call it lane by lane.
 #[inline(always)]
@@ -55,12 +78,7 @@ pub fn crosses_soa(
     t_end: f32,
     disc: &Disc,
 ) -> bool {
-    let (cx, cy, cz) = (ox - disc.centre.x, oy - disc.centre.y, oz - disc.centre.z);
-    let (nx, ny, nz) = (disc.normal.x, disc.normal.y, disc.normal.z);
-    let cosine = dx * nx + dy * ny + dz * nz;
-    let height = cx * nx + cy * ny + cz * nz;
-    let t = height / -cosine;
-    let (px, py, pz) = (cx + t * dx, cy + t * dy, cz + t * dz);
+    let (cosine, t, [px, py, pz]) = plane_meeting(ox, oy, oz, dx, dy, dz, disc);
     let r2 = px * px + py * py + pz * pz;
     // Non-short-circuit `&`: no branches, so loops over lanes vectorise.
     (cosine < -PARALLEL_EPSILON) & (t >= 0.0) & (t <= t_end) & (r2 <= disc.radius * disc.radius)

@@ -80,6 +80,23 @@ impl RaySet {
         }
     }
 
+    /// Segments that landed on a surface.
+    pub fn landed_count(&self) -> usize {
+        self.flags.iter().filter(|&&f| f & LANDED_BIT != 0).count()
+    }
+
+    /// Origin of segment `i`.
+    #[inline]
+    pub fn origin(&self, i: usize) -> Vec3 {
+        Vec3::new(self.origin_x[i], self.origin_y[i], self.origin_z[i])
+    }
+
+    /// Unit direction of segment `i`.
+    #[inline]
+    pub fn direction(&self, i: usize) -> Vec3 {
+        Vec3::new(self.dir_x[i], self.dir_y[i], self.dir_z[i])
+    }
+
     /// Power of segment `i` in f64, as the estimators sum it.
     #[inline]
     pub fn power_f64(&self, i: usize) -> DVec3 {

@@ -189,6 +189,27 @@ impl<'a> Tracer<'a> {
     }
 }
 
+/// Which photons of a run to trace: indices `first`, `first + step`, … below the run's
+/// photon count (the photon batches of `detp::batches` are such subsets).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PhotonSubset {
+    pub first: u64,
+    pub step: u64,
+}
+
+impl PhotonSubset {
+    pub const ALL: PhotonSubset = PhotonSubset { first: 0, step: 1 };
+
+    /// How many of `photons` indices the subset holds.
+    pub fn len(&self, photons: u64) -> u64 {
+        if self.first >= photons {
+            0
+        } else {
+            (photons - self.first).div_ceil(self.step.max(1))
+        }
+    }
+}
+
 /// Photons per parallel work item. Chunks are concatenated in index order, so the result
 /// is the same for any number of threads; streaming consumers use the same chunks.
 pub const TRACE_CHUNK: u64 = 2048;
@@ -200,18 +221,39 @@ pub fn trace_photons(
     settings: &TraceSettings,
     progress: &(dyn Fn(u64) + Sync),
 ) -> (RaySet, TraceStats) {
-    let chunks = settings.photons.div_ceil(TRACE_CHUNK);
+    trace_subset(tracer, settings, PhotonSubset::ALL, 0, progress)
+}
+
+/// Traces the photons of `subset` (of a run of `settings.photons`) in index order and
+/// keeps their segments of bounce depth `min_depth` or more: 0 keeps every segment, 1
+/// only the light that has bounced at least once (the indirect light, when direct light
+/// is computed by shadow rays). Shallower segments are still traced, since their landing
+/// starts the path, but not stored.
+pub fn trace_subset(
+    tracer: &Tracer,
+    settings: &TraceSettings,
+    subset: PhotonSubset,
+    min_depth: u8,
+    progress: &(dyn Fn(u64) + Sync),
+) -> (RaySet, TraceStats) {
+    let count = subset.len(settings.photons);
+    let chunks = count.div_ceil(TRACE_CHUNK);
     // Each chunk keeps its segments as one array of structs (one push per segment); the
     // structure-of-arrays store is then filled once, at its final size.
     let parts: Vec<(Vec<Segment>, TraceStats)> = (0..chunks)
         .into_par_iter()
         .map(|c| {
-            let range = c * TRACE_CHUNK..((c + 1) * TRACE_CHUNK).min(settings.photons);
+            let range = c * TRACE_CHUNK..((c + 1) * TRACE_CHUNK).min(count);
             let done = range.end - range.start;
             let mut segments = Vec::with_capacity(2 * done as usize);
             let mut stats = TraceStats::default();
-            for index in range {
-                stats.add(&tracer.trace_photon(index, settings, &mut |s| segments.push(s)));
+            for k in range {
+                let index = subset.first + k * subset.step;
+                stats.add(&tracer.trace_photon(index, settings, &mut |s| {
+                    if s.depth >= min_depth {
+                        segments.push(s)
+                    }
+                }));
             }
             progress(done);
             (segments, stats)

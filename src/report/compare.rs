@@ -1,6 +1,7 @@
 //! The compare sweep: every (method, photons, radius, Q) configuration, its wall time, its
 //! memory, and its error against the reference.
 
+use crate::detp::clip::DiscSupport;
 use crate::detp::photon_map::PhotonMap;
 use crate::detp::points::{Points, Radius};
 use crate::detp::{estimate_timed, select, IndexReport, Method, MethodSettings};
@@ -132,6 +133,7 @@ pub fn run(
         for radius in &settings.radii {
             let d = radius.resolve(scene, points);
             let discs = points.discs(d);
+            let support = DiscSupport::whole(&discs);
             for &q in &settings.q_values {
                 let auto_choice =
                     select::choose(spacing, d, rays.len() as f64, scene.bounding_radius(), q)
@@ -159,6 +161,7 @@ pub fn run(
                             method,
                             &rays,
                             &discs,
+                            &support,
                             &method_settings,
                             &device,
                             false,
@@ -174,7 +177,7 @@ pub fn run(
                             }
                             IndexReport::DiscOctree { bytes, .. } => bytes as u64,
                         };
-                        (crossings.irradiance(d), bytes)
+                        (crossings.irradiance(&support), bytes)
                     };
                     let seconds = trace_seconds + start.elapsed().as_secs_f64();
                     rows.push(CompareRow {

@@ -1,0 +1,234 @@
+//! Discs clipped by the geometry around them: the disc's support.
+//!
+//! The paper's disc counts every crossing within d of the point, including light that
+//! lands beyond a wall at a concave corner, under a cabinet beside a lit floor, or on the
+//! lit side of a shadow edge cast by an object standing on the surface. Here each disc is
+//! cut into K equal sectors; from the point, lifted off its surface by the scale-aware
+//! offset, two rays per sector run along the sector's middle through the triangle BVH:
+//! one in the tangent plane, to distance d, and one raised by [`RAISE_DEGREES`] towards
+//! the normal, to where it has gone d along the plane. The first surface either meets
+//! bounds the sector: its free radius is the distance along the plane to that surface (d
+//! when nothing is met). The in-plane ray finds walls and objects standing on the surface;
+//! the raised one finds a roof low over the point (a lamp a few millimetres below the
+//! ceiling, a cabinet's floor over a slit), under which the irradiance changes on the
+//! scale of the roof's height, not of d. A crossing at distance ρ from the
+//! centre in sector k counts only when ρ ≤ free_k, and the estimate divides by the clipped
+//! area A = Σₖ free_k²·π/K instead of πd², so a locally uniform irradiance is still
+//! estimated without bias.
+//!
+//! A point whose every sector ray meets the back of a single-sided surface is inside
+//! closed geometry (the floor under a cabinet standing on it, a wall inside a box pushed
+//! into it): it is sealed, its area is 0 and it reads exactly 0.
+//!
+//! The admission test runs after the one ray–disc kernel and takes the crossing point
+//! from the kernel's own arithmetic ([`crate::geom::disc::plane_meeting`]), so it is one
+//! pure function of the segment and the disc: every method that calls it keeps the same
+//! solution bit for bit. This module uses `geom`, `embree` (the triangle BVH) and `scene`
+//! (which faces are front); it knows nothing of methods or photons.
+
+use crate::embree::TriangleScene;
+use crate::geom::disc::{plane_meeting, Disc};
+use crate::geom::{offset_off_surface, orthonormal_basis};
+use crate::scene::Scene;
+use glam::Vec3;
+use rayon::prelude::*;
+use std::f32::consts::PI;
+
+/// Sectors per disc by default: 32 (README, "Clipped discs", for the measurements).
+pub const DEFAULT_SECTORS: u32 = 32;
+/// Elevation of each sector's second ray above the tangent plane.
+pub const RAISE_DEGREES: f32 = 30.0;
+
+/// Each disc's support: the whole disc, or the disc clipped per sector.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiscSupport {
+    /// Sectors per disc; 0 for whole discs.
+    sectors: u32,
+    /// Squared free radius per disc and sector (disc-major).
+    free_squared: Vec<f32>,
+    /// The tangent frame sectors are measured in, per disc.
+    frames: Vec<(Vec3, Vec3)>,
+    /// Support area per disc (m²).
+    areas: Vec<f64>,
+    /// Sector rays cast.
+    rays_cast: u64,
+}
+
+impl DiscSupport {
+    /// The paper's discs: every crossing counts, over πd².
+    pub fn whole(discs: &[Disc]) -> DiscSupport {
+        DiscSupport {
+            sectors: 0,
+            free_squared: Vec::new(),
+            frames: Vec::new(),
+            areas: discs.iter().map(|d| disc_area(d.radius)).collect(),
+            rays_cast: 0,
+        }
+    }
+
+    /// Discs clipped in `sectors` sectors by the triangles of `scene` (through `bvh`).
+    pub fn clipped(
+        discs: &[Disc],
+        scene: &Scene,
+        bvh: &TriangleScene,
+        sectors: u32,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> DiscSupport {
+        if sectors == 0 {
+            return DiscSupport::whole(discs);
+        }
+        let k = sectors as usize;
+        let extent = scene.extent();
+        let per_disc: Vec<((Vec3, Vec3), Vec<f32>)> = discs
+            .par_iter()
+            .map(|disc| {
+                let frame = orthonormal_basis(disc.normal);
+                let origin = offset_off_surface(disc.centre, disc.normal, extent);
+                let (sin_raise, cos_raise) = RAISE_DEGREES.to_radians().sin_cos();
+                let mut free = Vec::with_capacity(k);
+                let mut backs = 0;
+                for s in 0..k {
+                    let angle = -PI + (s as f32 + 0.5) * (2.0 * PI / sectors as f32);
+                    let along = (angle.cos() * frame.0 + angle.sin() * frame.1).normalize();
+                    let mut reach = match bvh.intersect(origin, along, 0.0, disc.radius) {
+                        Some(hit) => {
+                            let material = scene.material_of(hit.triangle);
+                            let front = scene.triangle_area_normal(hit.triangle).1;
+                            if !material.double_sided && front.dot(along) > 0.0 {
+                                backs += 1;
+                            }
+                            hit.t.min(disc.radius)
+                        }
+                        None => disc.radius,
+                    };
+                    let raised = (cos_raise * along + sin_raise * disc.normal).normalize();
+                    if let Some(hit) = bvh.intersect(origin, raised, 0.0, reach / cos_raise) {
+                        reach = reach.min(hit.t * cos_raise);
+                    }
+                    free.push(reach * reach);
+                }
+                if backs == k {
+                    free.fill(0.0);
+                }
+                progress(1);
+                (frame, free)
+            })
+            .collect();
+        let mut support = DiscSupport {
+            sectors,
+            free_squared: Vec::with_capacity(discs.len() * k),
+            frames: Vec::with_capacity(discs.len()),
+            areas: Vec::with_capacity(discs.len()),
+            rays_cast: (2 * discs.len() * k) as u64,
+        };
+        for (frame, free) in per_disc {
+            // Σ free²·π/K, summed in sector order in f64.
+            let area = free.iter().map(|&f| f64::from(f)).sum::<f64>() * std::f64::consts::PI
+                / f64::from(sectors);
+            support.frames.push(frame);
+            support.areas.push(area);
+            support.free_squared.extend(free);
+        }
+        support
+    }
+
+    /// Sectors per disc (0: whole discs).
+    pub fn sectors(&self) -> u32 {
+        self.sectors
+    }
+
+    /// Support area of each disc (m²): what its crossing power is divided by.
+    pub fn areas(&self) -> &[f64] {
+        &self.areas
+    }
+
+    /// Sector rays cast to clip the discs.
+    pub fn rays_cast(&self) -> u64 {
+        self.rays_cast
+    }
+
+    /// Discs whose support is empty (sealed inside geometry).
+    pub fn sealed(&self) -> usize {
+        self.areas.iter().filter(|&&a| a == 0.0).count()
+    }
+
+    /// Whether a segment that the kernel found crossing disc `index` (`disc`) crosses it
+    /// within the support. Called only after the kernel said yes.
+    #[inline]
+    pub fn admits(&self, index: usize, disc: &Disc, origin: Vec3, direction: Vec3) -> bool {
+        if self.sectors == 0 {
+            return true;
+        }
+        let (_, _, [px, py, pz]) = plane_meeting(
+            origin.x,
+            origin.y,
+            origin.z,
+            direction.x,
+            direction.y,
+            direction.z,
+            disc,
+        );
+        let p = Vec3::new(px, py, pz);
+        let (t, b) = self.frames[index];
+        let angle = p.dot(b).atan2(p.dot(t));
+        let k = self.sectors as usize;
+        let sector = (((angle + PI) * (k as f32 / (2.0 * PI))) as usize).min(k - 1);
+        px * px + py * py + pz * pz <= self.free_squared[index * k + sector]
+    }
+}
+
+/// πd² in f64.
+pub fn disc_area(radius: f32) -> f64 {
+    std::f64::consts::PI * f64::from(radius) * f64::from(radius)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn whole_discs_admit_everything_over_pi_d_squared() {
+        let disc = Disc {
+            centre: Vec3::ZERO,
+            normal: Vec3::Y,
+            radius: 0.5,
+        };
+        let support = DiscSupport::whole(&[disc]);
+        assert!(support.admits(0, &disc, Vec3::new(0.4, 1.0, 0.0), -Vec3::Y));
+        assert_eq!(support.areas()[0], std::f64::consts::PI * 0.25);
+    }
+
+    #[test]
+    fn sector_of_a_crossing_follows_its_angle() {
+        // Half the sectors free to d, half free to d/2: a crossing at 0.7 d counts only on
+        // the free side, whatever the sector count.
+        let disc = Disc {
+            centre: Vec3::ZERO,
+            normal: Vec3::Y,
+            radius: 1.0,
+        };
+        for sectors in [4u32, 32] {
+            let k = sectors as usize;
+            let frame = orthonormal_basis(disc.normal);
+            let mut free = vec![1.0f32; k];
+            free[..k / 2].fill(0.25);
+            let support = DiscSupport {
+                sectors,
+                free_squared: free,
+                frames: vec![frame],
+                areas: vec![0.0],
+                rays_cast: 0,
+            };
+            // Angles in (−π, 0) are the first half of the sectors.
+            let towards = |angle: f32| 0.7 * (angle.cos() * frame.0 + angle.sin() * frame.1);
+            for angle in [-2.5f32, -1.0, -0.2] {
+                let p = towards(angle);
+                assert!(!support.admits(0, &disc, p + Vec3::Y, -Vec3::Y), "{angle}");
+            }
+            for angle in [0.2f32, 1.0, 2.5] {
+                let p = towards(angle);
+                assert!(support.admits(0, &disc, p + Vec3::Y, -Vec3::Y), "{angle}");
+            }
+        }
+    }
+}

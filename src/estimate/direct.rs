@@ -1,0 +1,283 @@
+//! Direct light at points by shadow rays (next-event estimation), the part of the
+//! irradiance that DETP leaves to exact light sampling when `--direct shadow-rays`.
+//!
+//! Point, spot (with the KHR falloff) and directional lights are exact: one occlusion
+//! query each. Emissive triangles are sampled: in rounds of [`ROUND`] samples, each round
+//! a Latin hypercube over (emitter by power and first area coordinate, second area
+//! coordinate), so both are stratified; a point's estimate is the mean of its rounds, its
+//! standard error their spread. `Auto` takes rounds until the relative standard error is
+//! below [`AUTO_RELATIVE_ERROR`] (at least [`AUTO_MIN_ROUNDS`], at most
+//! [`AUTO_MAX_ROUNDS`]); a fixed count takes that many samples.
+//!
+//! Randomness is keyed by (seed, point index): the result does not depend on the thread
+//! count. This module uses the scene model, the triangle BVH and `geom`'s surface offset;
+//! it shares nothing with the photon tracer or the DETP methods.
+
+use crate::embree::TriangleScene;
+use crate::geom::offset_off_surface;
+use crate::photon::PhotonRng;
+use crate::scene::{LightKind, Scene};
+use glam::{DVec3, Vec3};
+use rayon::prelude::*;
+
+/// Emissive-triangle samples per round.
+pub const ROUND: u32 = 8;
+/// Relative standard error `Auto` stops at.
+pub const AUTO_RELATIVE_ERROR: f64 = 0.005;
+/// Rounds `Auto` always takes: the spread of fewer rounds is too uncertain to stop on
+/// (stopping when it happens to be small would understate the error).
+pub const AUTO_MIN_ROUNDS: u32 = 16;
+/// Rounds `Auto` takes at most (1024 samples).
+pub const AUTO_MAX_ROUNDS: u32 = 128;
+
+/// How many emissive-triangle samples each point gets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DirectSamples {
+    /// Until the relative standard error is below 0.5 % (128 to 1024 samples).
+    Auto,
+    /// This many, rounded up to whole rounds of 8.
+    Fixed(u32),
+}
+
+/// Direct irradiance per point (W/m², RGB) with its standard error.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DirectLight {
+    pub irradiance: Vec<DVec3>,
+    pub standard_error: Vec<DVec3>,
+    /// Occlusion queries made.
+    pub shadow_rays: u64,
+    /// Emissive-triangle samples taken, over all points.
+    pub area_samples: u64,
+}
+
+/// Emissive triangles with a power CDF.
+struct AreaEmitters {
+    triangles: Vec<u32>,
+    /// Cumulative power weight (W, summed over RGB), ending at `total`.
+    cdf: Vec<f64>,
+    total: f64,
+}
+
+impl AreaEmitters {
+    fn new(scene: &Scene) -> AreaEmitters {
+        let mut triangles = Vec::new();
+        let mut cdf = Vec::new();
+        let mut total = 0.0;
+        for t in 0..scene.triangles.len() as u32 {
+            let weight = scene.triangle_emitted_power(t).as_dvec3().element_sum();
+            if weight > 0.0 {
+                total += weight;
+                triangles.push(t);
+                cdf.push(total);
+            }
+        }
+        AreaEmitters {
+            triangles,
+            cdf,
+            total,
+        }
+    }
+
+    fn is_empty(&self) -> bool {
+        self.triangles.is_empty()
+    }
+
+    /// The emitter at `u` ∈ [0, 1) of the CDF, its selection probability, and where `u`
+    /// falls within its share (∈ [0, 1)), which becomes an area coordinate.
+    fn select(&self, u: f64) -> (u32, f64, f32) {
+        let x = u * self.total;
+        let k = self
+            .cdf
+            .partition_point(|&c| c <= x)
+            .min(self.cdf.len() - 1);
+        let below = if k == 0 { 0.0 } else { self.cdf[k - 1] };
+        let weight = self.cdf[k] - below;
+        let within = ((x - below) / weight).clamp(0.0, 1.0 - f64::EPSILON) as f32;
+        (self.triangles[k], weight / self.total, within)
+    }
+}
+
+struct Sampler<'a> {
+    scene: &'a Scene,
+    bvh: &'a TriangleScene,
+    area: AreaEmitters,
+    extent: f32,
+}
+
+/// Shadow rays stop this much (relative) short of the light, so the emitter's own
+/// triangle never occludes it.
+const SHORT_OF_LIGHT: f32 = 1.0 / 4096.0;
+
+impl Sampler<'_> {
+    /// Irradiance from the punctual and directional lights at `p` on the side of unit
+    /// `n`, with shadow rays from `origin` (p lifted off its surface); counts the rays.
+    fn punctual(&self, p: Vec3, origin: Vec3, n: Vec3, rays: &mut u64) -> Vec3 {
+        let mut e = Vec3::ZERO;
+        for light in &self.scene.lights {
+            match light.kind {
+                LightKind::Directional => {
+                    let to_light = -light.direction;
+                    let cos = n.dot(to_light);
+                    if cos > 0.0 {
+                        *rays += 1;
+                        if !self.bvh.occluded(origin, to_light, 0.0, f32::INFINITY) {
+                            e += light.intensity * cos;
+                        }
+                    }
+                }
+                LightKind::Point | LightKind::Spot { .. } => {
+                    let d = light.position - p;
+                    let r2 = d.length_squared();
+                    if r2 <= 0.0 {
+                        continue;
+                    }
+                    let to_light = d / r2.sqrt();
+                    let cos = n.dot(to_light);
+                    let falloff = light.angular_falloff(light.direction.dot(-to_light));
+                    if cos > 0.0 && falloff > 0.0 {
+                        *rays += 1;
+                        if self.visible(origin, light.position) {
+                            e += light.intensity * (falloff * cos / r2);
+                        }
+                    }
+                }
+            }
+        }
+        e
+    }
+
+    /// Whether nothing lies between `origin` and `target`, short of the target by a
+    /// relative margin (so the emitter's own surface never hides it).
+    fn visible(&self, origin: Vec3, target: Vec3) -> bool {
+        let d = target - origin;
+        let r = d.length();
+        r > 0.0
+            && !self
+                .bvh
+                .occluded(origin, d / r, 0.0, r * (1.0 - SHORT_OF_LIGHT))
+    }
+
+    /// One round's mean irradiance at `p` (shadow rays from `origin`) from the emissive
+    /// triangles: `ROUND` samples on a Latin hypercube.
+    fn area_round(
+        &self,
+        p: Vec3,
+        origin: Vec3,
+        n: Vec3,
+        rng: &mut PhotonRng,
+        rays: &mut u64,
+    ) -> DVec3 {
+        let m = ROUND as usize;
+        let mut permutation: [u8; ROUND as usize] = std::array::from_fn(|i| i as u8);
+        for i in (1..m).rev() {
+            let j = ((rng.uniform() * (i + 1) as f32) as usize).min(i);
+            permutation.swap(i, j);
+        }
+        let mut sum = DVec3::ZERO;
+        for (j, &column) in permutation.iter().enumerate() {
+            let u1 = (j as f64 + rng.uniform_f64()) / m as f64;
+            let u2 = ((f32::from(column) + rng.uniform()) / m as f32).min(1.0 - f32::EPSILON);
+            let (t, probability, within) = self.area.select(u1);
+            let [a, b, c] = self.scene.triangle_vertices(t);
+            let (area, light_normal) = self.scene.triangle_area_normal(t);
+            let su = within.sqrt();
+            let y = a * (1.0 - su) + b * (su * (1.0 - u2)) + c * (su * u2);
+            let d = y - p;
+            let r2 = d.length_squared();
+            if r2 <= 0.0 {
+                continue;
+            }
+            let r = r2.sqrt();
+            let w = d / r;
+            let cos_x = n.dot(w);
+            let material = self.scene.material_of(t);
+            let facing = -light_normal.dot(w);
+            let cos_y = if material.double_sided {
+                facing.abs()
+            } else {
+                facing
+            };
+            if cos_x <= 0.0 || cos_y <= 0.0 {
+                continue;
+            }
+            *rays += 1;
+            if !self.visible(origin, y) {
+                continue;
+            }
+            // Le·cos·cos/r² over the area density p_emitter / A_triangle.
+            let weight = f64::from(cos_x * cos_y / r2) * f64::from(area) / probability;
+            sum += material.emission.as_dvec3() * weight;
+        }
+        sum / m as f64
+    }
+}
+
+/// Direct irradiance at `points` with unit `normals` (scene frame): each point on the
+/// side its normal gives. `progress` is told of each point finished.
+pub fn direct_irradiance(
+    scene: &Scene,
+    bvh: &TriangleScene,
+    points: &[Vec3],
+    normals: &[Vec3],
+    samples: DirectSamples,
+    seed: u64,
+    progress: &(dyn Fn(u64) + Sync),
+) -> DirectLight {
+    let sampler = Sampler {
+        scene,
+        bvh,
+        area: AreaEmitters::new(scene),
+        extent: scene.extent(),
+    };
+    let (min_rounds, max_rounds) = match samples {
+        DirectSamples::Auto => (AUTO_MIN_ROUNDS, AUTO_MAX_ROUNDS),
+        DirectSamples::Fixed(n) => {
+            let rounds = n.div_ceil(ROUND);
+            (rounds, rounds)
+        }
+    };
+    let per_point: Vec<(DVec3, DVec3, u64, u64)> = points
+        .par_iter()
+        .zip(normals)
+        .enumerate()
+        .map(|(i, (&p, &n))| {
+            let origin = offset_off_surface(p, n, sampler.extent);
+            let mut rays = 0u64;
+            let exact = sampler.punctual(p, origin, n, &mut rays).as_dvec3();
+            let (mut mean, mut se, mut taken) = (DVec3::ZERO, DVec3::ZERO, 0u64);
+            if !sampler.area.is_empty() && max_rounds > 0 {
+                let mut rng = PhotonRng::for_photon(seed ^ 0x4449_5245_4354, i as u64);
+                let (mut sum, mut sum2) = (DVec3::ZERO, DVec3::ZERO);
+                let mut rounds = 0u32;
+                while rounds < max_rounds {
+                    let e = sampler.area_round(p, origin, n, &mut rng, &mut rays);
+                    sum += e;
+                    sum2 += e * e;
+                    rounds += 1;
+                    if rounds >= min_rounds {
+                        let k = f64::from(rounds);
+                        let m = sum / k;
+                        let variance =
+                            ((sum2 / k - m * m) * (k / (k - 1.0).max(1.0))).max(DVec3::ZERO);
+                        mean = m;
+                        se = (variance / k).map(f64::sqrt);
+                        if se.element_sum() <= AUTO_RELATIVE_ERROR * m.element_sum() {
+                            break;
+                        }
+                    }
+                }
+                taken = u64::from(rounds * ROUND);
+            }
+            progress(1);
+            (exact + mean, se, rays, taken)
+        })
+        .collect();
+    let mut out = DirectLight::default();
+    for (e, se, rays, taken) in per_point {
+        out.irradiance.push(e);
+        out.standard_error.push(se);
+        out.shadow_rays += rays;
+        out.area_samples += taken;
+    }
+    out
+}

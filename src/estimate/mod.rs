@@ -1,0 +1,704 @@
+//! The estimation pipeline: irradiance at points, from a scene, its triangle BVH and
+//! options, as plain data — what `detp irradiance`, `render`, `compare` and `batch` share.
+//!
+//! ```text
+//! options ─► radius (fixed, or from the photon density) ─► discs ─► supports (clipped)
+//!        ─► method (fixed, or from r = Δx/d) ─► memory checks
+//!        ─► direct light by shadow rays (or none: the paper's pure DETP)
+//!        ─► 16 interleaved photon batches: trace (or split a ray file) and query, or
+//!           stream into the disc BVH; stop early at a target error
+//!        ─► E = E_direct + mean of the batches, se from both
+//! ```
+//!
+//! With direct light by shadow rays (the default), DETP sums only segments of bounce
+//! depth ≥ 1: depth-0 segments are traced (their landing starts the path) but neither
+//! stored nor streamed. Progress goes to a callback; nothing is printed, no file is
+//! written (a ray file may be read). Imports point down: `detp`, `photon`, `embree`,
+//! `scene`, `geom`.
+//!
+//! ```no_run
+//! use detp::estimate::{estimate, Options};
+//! use detp::embree::{Device, TriangleScene};
+//! use detp::scene::{load, LoadOptions};
+//!
+//! let scene = load("scenes/cornell-box.gltf".as_ref(), &LoadOptions::default()).unwrap();
+//! let device = Device::new().unwrap();
+//! let bvh = TriangleScene::new(&device, &scene.positions, &scene.triangles).unwrap();
+//! let points = detp::detp::points::samples(&scene, 100, 1);
+//! let options = Options { photons: 200_000, ..Options::default() };
+//! let result = estimate(&scene, &bvh, &points, &options, &|_| {}).unwrap();
+//! println!("E at the first point: {} W/m² ± {}", result.irradiance[0], result.standard_error[0]);
+//! ```
+
+pub mod direct;
+
+use crate::detp::batches::{self, BatchSums, BATCHES};
+use crate::detp::clip::DiscSupport;
+use crate::detp::memory::{self, IndexPlan};
+use crate::detp::photon_map::PhotonMap;
+use crate::detp::points::{Points, Radius};
+use crate::detp::{disc_index, select, BuiltMethod, IndexReport, Method, MethodSettings};
+use crate::embree::{DiscScene, TriangleScene};
+use crate::photon::{
+    read_ray_file, trace_subset, PhotonSubset, RaySet, TraceSettings, TraceStats, Tracer,
+    BYTES_PER_SEGMENT,
+};
+use crate::scene::Scene;
+use direct::{direct_irradiance, DirectSamples};
+use glam::DVec3;
+use serde_json::json;
+use std::fmt;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// `--method`: a method, or chosen from the scene and parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MethodChoice {
+    Auto,
+    Fixed(Method),
+}
+
+/// Where direct light comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DirectMode {
+    /// Shadow rays to the lights; DETP for the light that has bounced (the default).
+    ShadowRays,
+    /// DETP for all of it, over whole discs or clipped ones: the paper's pure estimator.
+    Detp,
+}
+
+impl fmt::Display for DirectMode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            DirectMode::ShadowRays => "shadow-rays",
+            DirectMode::Detp => "detp",
+        })
+    }
+}
+
+/// How irradiance is estimated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Options {
+    pub method: MethodChoice,
+    pub photons: u64,
+    pub radius: Radius,
+    pub seed: u64,
+    pub max_bounces: u8,
+    /// Sphere-cache radius ratio.
+    pub q: f32,
+    /// Octree depth; None: voxels down to the disc diameter.
+    pub octree_depth: Option<u32>,
+    /// Photon-map nearest landings.
+    pub k: usize,
+    /// A ray file to use instead of tracing.
+    pub rays: Option<PathBuf>,
+    /// Refuse structures estimated above this many bytes.
+    pub memory_limit: u64,
+    /// Stop tracing batches once the 95th-percentile relative standard error is below this.
+    pub target_error: Option<f64>,
+    pub direct: DirectMode,
+    pub direct_samples: DirectSamples,
+    /// Sectors each disc is clipped in; 0: whole discs (the paper's).
+    pub clip_sectors: u32,
+}
+
+impl Default for Options {
+    /// The command line's defaults.
+    fn default() -> Options {
+        Options {
+            method: MethodChoice::Auto,
+            photons: 100_000,
+            radius: Radius::Auto,
+            seed: 1,
+            max_bounces: 100,
+            q: 0.65,
+            octree_depth: None,
+            k: 50,
+            rays: None,
+            memory_limit: memory::default_limit_bytes(),
+            target_error: None,
+            direct: DirectMode::ShadowRays,
+            direct_samples: DirectSamples::Auto,
+            clip_sectors: crate::detp::clip::DEFAULT_SECTORS,
+        }
+    }
+}
+
+/// A step of the pipeline, for progress display.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Progress<'a> {
+    /// A phase begins: `total` items of `unit` to do.
+    Begin {
+        phase: &'a str,
+        total: u64,
+        unit: &'a str,
+    },
+    /// `n` more items of the current phase done.
+    Advance(u64),
+    /// The current phase is over.
+    End,
+}
+
+/// Irradiance and standard error per point, with what the run measured.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Estimate {
+    /// Total irradiance per point (W/m², RGB).
+    pub irradiance: Vec<DVec3>,
+    pub standard_error: Vec<DVec3>,
+    pub method: Method,
+    /// Disc radius d (m).
+    pub radius: f32,
+    /// Lines worth telling the user (the automatic choices and why).
+    pub notes: Vec<String>,
+    /// Counts and seconds per phase, as JSON values.
+    pub stats: serde_json::Map<String, serde_json::Value>,
+}
+
+/// Why an estimate could not be made.
+#[derive(Debug, Clone, PartialEq)]
+pub enum EstimateError {
+    /// The input asks for something impossible (or too large); the message says what.
+    Input(String),
+    /// Something failed that the input cannot explain.
+    Internal(String),
+}
+
+impl fmt::Display for EstimateError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            EstimateError::Input(m) | EstimateError::Internal(m) => f.write_str(m),
+        }
+    }
+}
+
+impl std::error::Error for EstimateError {}
+
+/// Seconds per phase of a run, in the order they happen.
+pub struct PhaseClock {
+    last: Instant,
+    pub seconds: serde_json::Map<String, serde_json::Value>,
+}
+
+impl PhaseClock {
+    pub fn start() -> PhaseClock {
+        PhaseClock {
+            last: Instant::now(),
+            seconds: serde_json::Map::new(),
+        }
+    }
+
+    /// Adds phases timed elsewhere since the last lap, and restarts the clock.
+    pub fn absorb(&mut self, phases: serde_json::Map<String, serde_json::Value>) {
+        self.seconds.extend(phases);
+        self.last = Instant::now();
+    }
+
+    /// Records the time since the previous lap under `name` and restarts the clock.
+    pub fn lap(&mut self, name: &str) {
+        self.seconds
+            .insert(name.to_string(), json!(self.last.elapsed().as_secs_f64()));
+        self.last = Instant::now();
+    }
+}
+
+/// Formats bytes for messages.
+pub fn human_bytes(bytes: f64) -> String {
+    if bytes >= 1e9 {
+        format!("{:.1} GB", bytes / 1e9)
+    } else {
+        format!("{:.1} MB", bytes / 1e6)
+    }
+}
+
+/// Refuses an allocation estimated above the limit, saying what to change.
+pub fn check_memory(what: &str, bytes: f64, limit: u64, advice: &str) -> Result<(), EstimateError> {
+    if bytes > limit as f64 {
+        return Err(EstimateError::Input(format!(
+            "{what} would need about {}, above --max-memory {}; {advice}",
+            human_bytes(bytes),
+            human_bytes(limit as f64)
+        )));
+    }
+    Ok(())
+}
+
+/// Expected DETP crossings per disc that `--radius auto` aims at for 10⁶ photons; it
+/// grows as N^(2/3), so d shrinks as N^(-1/6): bias (∝ d²) and noise (∝ 1/(d·√N)) then
+/// fall together as N^(-1/3) — the error keeps falling with photons, without a floor.
+/// Chosen by measurement (README, "Parameters that follow the error").
+pub const AUTO_CROSSINGS_AT_1E6: f64 = 400.0;
+/// `--radius auto` never exceeds this share of the scene's diagonal.
+pub const AUTO_MAX_RADIUS_SHARE: f32 = 0.05;
+/// Photons of the run traced first to measure the landing density.
+const PILOT_PHOTONS: u64 = 1 << 14;
+
+/// What `--radius auto` measured and chose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AutoRadius {
+    pub radius: f32,
+    /// Landings of the segments DETP counts, per m² of surface, for the whole run.
+    pub landing_density: f64,
+    /// Crossings per disc aimed at.
+    pub crossings_per_disc: f64,
+}
+
+/// The radius that gives about `AUTO_CROSSINGS_AT_1E6 · (N/10⁶)^(2/3)` crossings per disc
+/// at the measured landing density (landings per photon over the surface area, sides
+/// that can receive light counted: double-sided surfaces twice).
+pub fn auto_radius(scene: &Scene, photons: u64, landings_per_photon: f64) -> AutoRadius {
+    let area: f64 = (0..scene.triangles.len() as u32)
+        .map(|t| {
+            let sides = if scene.material_of(t).double_sided {
+                2.0
+            } else {
+                1.0
+            };
+            sides * f64::from(scene.triangle_area_normal(t).0)
+        })
+        .sum();
+    let density = photons as f64 * landings_per_photon / area.max(f64::MIN_POSITIVE);
+    let crossings = AUTO_CROSSINGS_AT_1E6 * (photons as f64 / 1e6).powf(2.0 / 3.0);
+    let largest = AUTO_MAX_RADIUS_SHARE * scene.bounds.diagonal();
+    let radius = if density > 0.0 {
+        ((crossings / (std::f64::consts::PI * density)).sqrt() as f32).min(largest)
+    } else {
+        largest
+    };
+    AutoRadius {
+        radius,
+        landing_density: density,
+        crossings_per_disc: crossings,
+    }
+}
+
+/// Segments and landings DETP will count, per photon: measured on a pilot of the run's
+/// own photons (or on the ray file).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SegmentCounts {
+    segments_per_photon: f64,
+    landings_per_photon: f64,
+}
+
+impl SegmentCounts {
+    fn of(rays: &RaySet, photons: u64) -> SegmentCounts {
+        let p = photons.max(1) as f64;
+        SegmentCounts {
+            segments_per_photon: rays.len() as f64 / p,
+            landings_per_photon: rays.landed_count() as f64 / p,
+        }
+    }
+}
+
+/// The segment depth DETP starts counting at.
+fn min_depth(direct: DirectMode) -> u8 {
+    match direct {
+        DirectMode::ShadowRays => 1,
+        DirectMode::Detp => 0,
+    }
+}
+
+/// Irradiance at `points` of `scene` (traced through `bvh`) by `options`, telling
+/// `progress` how each phase advances.
+pub fn estimate(
+    scene: &Scene,
+    bvh: &TriangleScene,
+    points: &Points,
+    options: &Options,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Estimate, EstimateError> {
+    let mut phases = PhaseClock::start();
+    let mut notes = Vec::new();
+    let mut stats = serde_json::Map::new();
+    let scene_name = scene.source.display().to_string();
+    let depth_from = min_depth(options.direct);
+    let tracer = Tracer::new(scene, bvh);
+    let settings = TraceSettings {
+        photons: options.photons,
+        seed: options.seed,
+        max_bounces: options.max_bounces,
+    };
+    if options.rays.is_none() && tracer.emitters().is_empty() && options.photons > 0 {
+        return Err(EstimateError::Input(format!(
+            "{scene_name}: the scene has no lights and no emissive surfaces"
+        )));
+    }
+
+    // A ray file is read once, up front: its counts replace the pilot's.
+    let file_rays = match &options.rays {
+        Some(path) => {
+            let (header, rays) =
+                read_ray_file(path).map_err(|e| EstimateError::Input(e.to_string()))?;
+            if header.scene_hash != scene.content_hash() {
+                return Err(EstimateError::Input(format!(
+                    "{}: these rays were traced in another scene (or another version of {scene_name})",
+                    path.display()
+                )));
+            }
+            stats.insert("photons".into(), json!(header.photons));
+            Some((header.photons, batches::split(&rays, depth_from)))
+        }
+        None => None,
+    };
+    let photons = file_rays.as_ref().map_or(options.photons, |(p, _)| *p);
+    let counts = match &file_rays {
+        Some((p, parts)) => {
+            let all = parts.iter().fold(
+                SegmentCounts {
+                    segments_per_photon: 0.0,
+                    landings_per_photon: 0.0,
+                },
+                |acc, part| {
+                    let c = SegmentCounts::of(part, *p);
+                    SegmentCounts {
+                        segments_per_photon: acc.segments_per_photon + c.segments_per_photon,
+                        landings_per_photon: acc.landings_per_photon + c.landings_per_photon,
+                    }
+                },
+            );
+            all
+        }
+        None => {
+            // Every k-th photon of the run itself, so the pilot sees the run's emitters.
+            let subset = PhotonSubset {
+                first: 0,
+                step: (photons / PILOT_PHOTONS).max(1),
+            };
+            let (rays, _) = trace_subset(&tracer, &settings, subset, depth_from, &|_| {});
+            SegmentCounts::of(&rays, subset.len(photons))
+        }
+    };
+    let segments = counts.segments_per_photon * photons as f64;
+
+    let radius = match options.radius {
+        Radius::Absolute(r) => r,
+        Radius::Relative(f) => f * scene.bounds.diagonal(),
+        Radius::Auto => {
+            let auto = auto_radius(scene, photons, counts.landings_per_photon);
+            notes.push(format!(
+                "radius auto: d = {:.5} m, for ~{:.0} crossings per disc at {:.4e} landings/m²",
+                auto.radius, auto.crossings_per_disc, auto.landing_density
+            ));
+            stats.insert(
+                "radius_auto".into(),
+                json!({"landing_density_per_m2": auto.landing_density,
+                       "crossings_per_disc": auto.crossings_per_disc}),
+            );
+            auto.radius
+        }
+    };
+    if !(radius.is_finite() && radius > 0.0) {
+        return Err(EstimateError::Input(format!(
+            "{scene_name}: --radius {} gives {radius} m for this scene; give an absolute radius",
+            options.radius
+        )));
+    }
+    phases.lap("setup_seconds");
+
+    let discs = points.discs(radius);
+    let spacing = points.mean_spacing();
+    let method = match options.method {
+        MethodChoice::Fixed(m) => m,
+        MethodChoice::Auto => {
+            let choice = select::choose(
+                spacing,
+                radius,
+                segments,
+                scene.bounding_radius(),
+                options.q,
+            );
+            notes.push(format!(
+                "method auto: {} ({})",
+                choice.method, choice.reason
+            ));
+            choice.method
+        }
+    };
+    let stream = method == Method::DiscEmbree && file_rays.is_none();
+    let threads = rayon::current_num_threads();
+    if !stream && file_rays.is_none() {
+        // Batches are traced one at a time (the photon map keeps them all).
+        let held = if method == Method::PhotonMap {
+            segments
+        } else {
+            segments / BATCHES as f64
+        };
+        check_memory(
+            &format!("storing the rays of {photons} photons"),
+            held * BYTES_PER_SEGMENT as f64,
+            options.memory_limit,
+            "lower --photons, or use --method disc-embree, which streams rays instead of storing them",
+        )?;
+    }
+    let index_advice = match method {
+        Method::DiscOctree => "lower --depth or --radius, or use --method disc-embree",
+        Method::SphereCache | Method::PhotonMap => "lower --photons",
+        _ => "use fewer points (--samples, --points)",
+    };
+    check_memory(
+        &format!("the {} index over {} points", method, discs.len()),
+        memory::index_bytes(
+            &IndexPlan {
+                method,
+                points: discs.len(),
+                segments: segments
+                    / if method == Method::PhotonMap {
+                        1.0
+                    } else {
+                        BATCHES as f64
+                    },
+                radius,
+                octree_depth: options.octree_depth,
+                q: options.q,
+                threads,
+            },
+            scene,
+        ),
+        options.memory_limit,
+        index_advice,
+    )?;
+
+    let support = if options.clip_sectors > 0 && method.is_detp() {
+        progress(Progress::Begin {
+            phase: "clipping discs",
+            total: discs.len() as u64,
+            unit: "discs",
+        });
+        let s = DiscSupport::clipped(&discs, scene, bvh, options.clip_sectors, &|n| {
+            progress(Progress::Advance(n))
+        });
+        progress(Progress::End);
+        stats.insert(
+            "clip".into(),
+            json!({"sectors": s.sectors(), "rays": s.rays_cast(), "sealed_points": s.sealed()}),
+        );
+        s
+    } else {
+        DiscSupport::whole(&discs)
+    };
+    phases.lap("clip_seconds");
+
+    let direct = match options.direct {
+        DirectMode::ShadowRays => {
+            progress(Progress::Begin {
+                phase: "direct light",
+                total: points.len() as u64,
+                unit: "points",
+            });
+            let d = direct_irradiance(
+                scene,
+                bvh,
+                &points.positions,
+                &points.normals,
+                options.direct_samples,
+                options.seed,
+                &|n| progress(Progress::Advance(n)),
+            );
+            progress(Progress::End);
+            stats.insert(
+                "direct".into(),
+                json!({"shadow_rays": d.shadow_rays, "area_samples": d.area_samples,
+                       "shadow_rays_per_point": d.shadow_rays as f64 / points.len().max(1) as f64}),
+            );
+            Some(d)
+        }
+        DirectMode::Detp => None,
+    };
+    phases.lap("direct_seconds");
+
+    // Photons are dealt into interleaved batches: the DETP irradiance is the mean of the
+    // batch estimates and its standard error their spread; --target-error stops early.
+    let mut sums = BatchSums::default();
+    let mut tests = 0u64;
+    let mut crossing_count = 0u64;
+    let mut traced = TraceStats::default();
+    let mut stored_segments = 0u64;
+    let combine = |sums: &BatchSums| -> (Vec<DVec3>, Vec<DVec3>) {
+        let (mut e, mut se) = sums.irradiance(support.areas());
+        if sums.done() == 0 {
+            e = vec![DVec3::ZERO; points.len()];
+            se = e.clone();
+        }
+        add_direct(direct.as_ref(), &mut e, &mut se);
+        (e, se)
+    };
+    let enough = |sums: &BatchSums| {
+        options.target_error.is_some_and(|t| {
+            sums.done() >= 4 && {
+                let (e, se) = combine(sums);
+                batches::p95_relative_error(&e, &se) <= t
+            }
+        })
+    };
+    let batch_of = |b: usize, bar: &(dyn Fn(u64) + Sync)| -> (RaySet, TraceStats) {
+        match &file_rays {
+            Some((_, parts)) => (parts[b].clone(), TraceStats::default()),
+            None => trace_subset(&tracer, &settings, batches::subset(b), depth_from, bar),
+        }
+    };
+    progress(Progress::Begin {
+        phase: if stream {
+            "tracing into discs"
+        } else {
+            "tracing and estimating"
+        },
+        total: photons,
+        unit: "photons",
+    });
+    let advance = |n: u64| progress(Progress::Advance(n));
+    let (mut e, mut se) = if method == Method::PhotonMap {
+        let mut all = RaySet::default();
+        for b in 0..BATCHES {
+            let (rays, t) = batch_of(b, &advance);
+            traced.add(&t);
+            for s in rays.iter() {
+                all.push(&s);
+            }
+        }
+        progress(Progress::End);
+        phases.lap("trace_seconds");
+        stored_segments = all.len() as u64;
+        let map = PhotonMap::build(&all);
+        phases.lap("index_build_seconds");
+        let e = map.irradiance(&all, &points.positions, &points.normals, options.k);
+        phases.lap("query_seconds");
+        stats.insert("landings".into(), json!(map.landings()));
+        stats.insert("k".into(), json!(options.k));
+        // k nearest neighbours do not add up over batches: no standard error of their own.
+        let mut e = e;
+        let mut se = vec![DVec3::ZERO; e.len()];
+        add_direct(direct.as_ref(), &mut e, &mut se);
+        (e, se)
+    } else if stream {
+        let disc_scene = DiscScene::new(bvh.device(), discs.clone())
+            .map_err(|e| EstimateError::Internal(e.to_string()))?;
+        phases.lap("index_build_seconds");
+        for b in 0..BATCHES {
+            let (c, t) = disc_index::estimate_streaming(
+                &tracer,
+                &settings,
+                &disc_scene,
+                &support,
+                batches::subset(b),
+                depth_from,
+                &advance,
+            );
+            traced.add(&t);
+            tests += c.tests;
+            crossing_count += c.crossings;
+            sums.push(c.power);
+            if enough(&sums) {
+                break;
+            }
+        }
+        progress(Progress::End);
+        phases.lap("trace_and_query_seconds");
+        stats.insert("streamed".into(), json!(true));
+        combine(&sums)
+    } else {
+        let method_settings = MethodSettings {
+            q: options.q,
+            octree_depth: options.octree_depth,
+            scene_radius: scene.bounding_radius(),
+        };
+        let built = BuiltMethod::build(method, &discs, &support, &method_settings, bvh.device())
+            .map_err(|e| EstimateError::Internal(e.to_string()))?;
+        phases.lap("index_build_seconds");
+        let mut report = None;
+        for b in 0..BATCHES {
+            let (rays, t) = batch_of(b, &advance);
+            if file_rays.is_some() {
+                advance(photons.div_ceil(BATCHES as u64));
+            }
+            traced.add(&t);
+            stored_segments += rays.len() as u64;
+            let (c, r) = built.query(&rays, false);
+            tests += c.tests;
+            crossing_count += c.crossings;
+            sums.push(c.power);
+            report = Some(r);
+            if enough(&sums) {
+                break;
+            }
+        }
+        progress(Progress::End);
+        phases.lap("trace_and_query_seconds");
+        stats.insert("index".into(), index_json(report));
+        combine(&sums)
+    };
+    if points.is_empty() {
+        e.clear();
+        se.clear();
+    }
+
+    if file_rays.is_none() {
+        stats.insert("photons".into(), json!(traced.photons));
+        stats.insert("segments_traced".into(), json!(traced.segments));
+    }
+    stats.insert(
+        "segments".into(),
+        json!(if stream {
+            traced.segments
+        } else {
+            stored_segments
+        }),
+    );
+    stats.insert("direct_light".into(), json!(options.direct.to_string()));
+    stats.insert("counted_from_bounce".into(), json!(depth_from));
+    if method.is_detp() {
+        stats.insert("ray_disc_tests".into(), json!(tests));
+        stats.insert("crossings".into(), json!(crossing_count));
+        stats.insert("batches".into(), json!(sums.done()));
+        stats.insert(
+            "photons_used".into(),
+            json!(photons as f64 * sums.done() as f64 / BATCHES as f64),
+        );
+        stats.insert(
+            "p95_relative_standard_error".into(),
+            json!(batches::p95_relative_error(&e, &se)),
+        );
+    }
+    stats.insert("method".into(), json!(method.name()));
+    stats.insert("radius_m".into(), json!(radius));
+    stats.insert("mean_spacing_m".into(), json!(spacing));
+    stats.insert("seed".into(), json!(options.seed));
+    stats.insert("q".into(), json!(options.q));
+    stats.insert("threads".into(), json!(threads));
+    stats.insert("phases".into(), serde_json::Value::Object(phases.seconds));
+    Ok(Estimate {
+        irradiance: e,
+        standard_error: se,
+        method,
+        radius,
+        notes,
+        stats,
+    })
+}
+
+/// Adds the direct light and its standard error (independent of DETP's) to `e`, `se`.
+fn add_direct(direct: Option<&direct::DirectLight>, e: &mut [DVec3], se: &mut [DVec3]) {
+    if let Some(d) = direct {
+        for (p, (e, se)) in e.iter_mut().zip(se.iter_mut()).enumerate() {
+            *e += d.irradiance[p];
+            *se = (*se * *se + d.standard_error[p] * d.standard_error[p]).map(f64::sqrt);
+        }
+    }
+}
+
+fn index_json(report: Option<IndexReport>) -> serde_json::Value {
+    match report {
+        Some(IndexReport::SphereCache(s)) => {
+            json!({"spheres": s.spheres, "capped": s.capped, "rebuilds": s.rebuilds,
+            "sphere_tests": s.sphere_tests, "peak_chain_segments": s.peak_chain_segments})
+        }
+        Some(IndexReport::DiscEmbree { discs }) => json!({"discs": discs}),
+        Some(IndexReport::DiscOctree {
+            depth,
+            nodes,
+            references,
+            bytes,
+        }) => {
+            json!({"depth": depth, "nodes": nodes, "references": references, "memory_bytes": bytes})
+        }
+        _ => json!({}),
+    }
+}

@@ -1,0 +1,495 @@
+//! Direct light by shadow rays, DETP for the bounced light, and discs clipped by the
+//! geometry around them, each against an independent truth: closed-form irradiance from
+//! point, spot, directional and rectangular lights, the area of a disc cut by a wall, a
+//! point sealed under a box, and a point by a concave corner.
+
+mod common;
+
+use common::*;
+use detp::detp::clip::DiscSupport;
+use detp::detp::points::{Points, Radius};
+use detp::estimate::direct::{direct_irradiance, DirectSamples};
+use detp::estimate::{estimate, DirectMode, MethodChoice, Options};
+use detp::output::gltf_writer::{GltfDocument, LightData, MaterialData, MeshData, PunctualLight};
+use detp::scene::Scene;
+use glam::{DVec3, Vec3};
+use std::f64::consts::PI;
+
+/// A quad with corners `a`, `b`, `c`, `d` (counter-clockwise seen from its front).
+fn quad(name: &str, corners: [Vec3; 4], material: usize) -> MeshData {
+    MeshData {
+        name: name.into(),
+        positions: corners.to_vec(),
+        normals: None,
+        indices: vec![0, 1, 2, 0, 2, 3],
+        material,
+        ..MeshData::default()
+    }
+}
+
+/// The six faces of the box [min, max], facing out.
+fn outward_box(min: Vec3, max: Vec3, material: usize) -> Vec<MeshData> {
+    let c = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
+    let (a, b) = (min, max);
+    vec![
+        quad(
+            "bottom",
+            [
+                c(a.x, a.y, a.z),
+                c(b.x, a.y, a.z),
+                c(b.x, a.y, b.z),
+                c(a.x, a.y, b.z),
+            ],
+            material,
+        ),
+        quad(
+            "top",
+            [
+                c(a.x, b.y, a.z),
+                c(a.x, b.y, b.z),
+                c(b.x, b.y, b.z),
+                c(b.x, b.y, a.z),
+            ],
+            material,
+        ),
+        quad(
+            "left",
+            [
+                c(a.x, a.y, a.z),
+                c(a.x, a.y, b.z),
+                c(a.x, b.y, b.z),
+                c(a.x, b.y, a.z),
+            ],
+            material,
+        ),
+        quad(
+            "right",
+            [
+                c(b.x, a.y, a.z),
+                c(b.x, b.y, a.z),
+                c(b.x, b.y, b.z),
+                c(b.x, a.y, b.z),
+            ],
+            material,
+        ),
+        quad(
+            "back",
+            [
+                c(a.x, a.y, a.z),
+                c(a.x, b.y, a.z),
+                c(b.x, b.y, a.z),
+                c(b.x, a.y, a.z),
+            ],
+            material,
+        ),
+        quad(
+            "front",
+            [
+                c(a.x, a.y, b.z),
+                c(b.x, a.y, b.z),
+                c(b.x, b.y, b.z),
+                c(a.x, b.y, b.z),
+            ],
+            material,
+        ),
+    ]
+}
+
+/// Points at world positions with normals, in `scene`'s frame.
+fn points_at(scene: &Scene, at: &[(Vec3, Vec3)]) -> Points {
+    Points {
+        positions: at
+            .iter()
+            .map(|(p, _)| (p.as_dvec3() - scene.origin).as_vec3())
+            .collect(),
+        normals: at.iter().map(|(_, n)| n.normalize()).collect(),
+        world: at.iter().map(|(p, _)| p.as_dvec3()).collect(),
+    }
+}
+
+fn luminance(e: DVec3) -> f64 {
+    e.element_sum() / 3.0
+}
+
+#[test]
+fn direct_light_equals_the_closed_form_for_point_spot_and_directional_lights() {
+    let dir = tempfile::tempdir().unwrap();
+    let sun = Vec3::new(0.3, -1.0, 0.2).normalize();
+    let doc = GltfDocument {
+        meshes: vec![
+            square("floor", 0.0, 8.0, 0, 1.0),
+            // A blocker over x ∈ [2, 3]: the points beneath it see no light at all.
+            quad(
+                "blocker",
+                [
+                    Vec3::new(2.0, 0.5, -1.0),
+                    Vec3::new(2.0, 0.5, 1.0),
+                    Vec3::new(3.0, 0.5, 1.0),
+                    Vec3::new(3.0, 0.5, -1.0),
+                ],
+                0,
+            ),
+            // Its underside too, so it blocks from below as well as above.
+            quad(
+                "blocker underside",
+                [
+                    Vec3::new(2.0, 0.5, -1.0),
+                    Vec3::new(3.0, 0.5, -1.0),
+                    Vec3::new(3.0, 0.5, 1.0),
+                    Vec3::new(2.0, 0.5, 1.0),
+                ],
+                0,
+            ),
+        ],
+        materials: vec![material("grey", 0.5)],
+        lights: vec![
+            point_light(Vec3::new(-1.0, 2.0, 0.5), 3.0),
+            PunctualLight {
+                name: "spot".into(),
+                kind: LightData::Spot {
+                    inner_cone: 0.3,
+                    outer_cone: 0.6,
+                },
+                color: Vec3::new(1.0, 0.5, 0.25),
+                intensity: 5.0,
+                position: Vec3::new(0.5, 3.0, -0.5),
+                direction: Vec3::NEG_Y,
+            },
+            PunctualLight {
+                name: "sun".into(),
+                kind: LightData::Directional,
+                color: Vec3::ONE,
+                intensity: 2.0,
+                position: Vec3::ZERO,
+                direction: sun,
+            },
+        ],
+        ..GltfDocument::default()
+    };
+    let path = write(dir.path(), "lights.glb", &doc);
+    let scene = load_scene(&path);
+    let bvh = bvh(&scene);
+    let mut at = Vec::new();
+    for i in 0..40 {
+        let x = -3.0 + 0.15 * i as f32;
+        at.push((Vec3::new(x, 0.0, 0.1 * (i % 7) as f32 - 0.3), Vec3::Y));
+    }
+    let pts = points_at(&scene, &at);
+    // No photons: the estimate is the direct light alone.
+    let options = Options {
+        photons: 0,
+        radius: Radius::Absolute(0.05),
+        ..Options::default()
+    };
+    let got = estimate(&scene, &bvh, &pts, &options, &|_| {}).unwrap();
+    // Whether the way from p along the unit direction l passes the blocker (y = 0.5,
+    // x ∈ [2, 3], |z| ≤ 1).
+    let blocked = |p: DVec3, l: DVec3| {
+        let t = 0.5 / l.y;
+        let q = p + t * l;
+        q.x > 2.0 && q.x < 3.0 && q.z.abs() < 1.0
+    };
+    let mut shadowed_points = 0;
+    for (i, (p, _)) in at.iter().enumerate() {
+        let p = p.as_dvec3();
+        let mut want = DVec3::ZERO;
+        // Point light: I cos θ / r².
+        let l = DVec3::new(-1.0, 2.0, 0.5) - p;
+        if !blocked(p, l.normalize()) {
+            want += DVec3::splat(3.0 * l.y / l.length().powi(3));
+        }
+        // Spot: the KHR falloff clamp((cos − cos_outer)/(cos_inner − cos_outer), 0, 1)².
+        let l = DVec3::new(0.5, 3.0, -0.5) - p;
+        let cos_axis = l.y / l.length();
+        let (ci, co) = (0.3f64.cos(), 0.6f64.cos());
+        let ramp = ((cos_axis - co) / (ci - co)).clamp(0.0, 1.0);
+        if !blocked(p, l.normalize()) {
+            want += DVec3::new(1.0, 0.5, 0.25) * 5.0 * ramp * ramp * l.y / l.length().powi(3);
+        }
+        // Sun: E cos θ.
+        let to_sun = -sun.as_dvec3();
+        if !blocked(p, to_sun) {
+            want += DVec3::splat(2.0 * to_sun.y);
+        }
+        let e = got.irradiance[i];
+        assert_eq!(
+            got.standard_error[i],
+            DVec3::ZERO,
+            "point {i}: exact lights"
+        );
+        if want == DVec3::ZERO {
+            shadowed_points += 1;
+            assert_eq!(e, DVec3::ZERO, "point {i} lies in the blocker's shadow");
+        } else {
+            let relative = (e - want).abs().max_element() / want.max_element();
+            assert!(relative < 2e-5, "point {i}: {e} against {want}");
+        }
+    }
+    assert!(shadowed_points < at.len());
+}
+
+/// ∫ cos θ_x cos θ_y / r² over an a × b rectangle parallel to the receiving plane at
+/// height h, the point below one corner (the point-to-rectangle configuration factor × π).
+fn corner_rectangle(a: f64, b: f64, h: f64) -> f64 {
+    let (x, y) = (a / h, b / h);
+    0.5 * (x / (1.0 + x * x).sqrt() * (y / (1.0 + x * x).sqrt()).atan()
+        + y / (1.0 + y * y).sqrt() * (x / (1.0 + y * y).sqrt()).atan())
+}
+
+#[test]
+fn direct_light_from_an_emissive_rectangle_matches_the_configuration_factor() {
+    let dir = tempfile::tempdir().unwrap();
+    let (h, half) = (0.8f32, 0.3f32);
+    let le = 4.0f32;
+    let doc = GltfDocument {
+        meshes: vec![
+            square("floor", 0.0, 6.0, 0, 1.0),
+            square("lamp", h, 2.0 * half, 1, -1.0),
+        ],
+        materials: vec![
+            material("black", 0.0),
+            MaterialData {
+                name: "lamp".into(),
+                base_color: Vec3::ZERO,
+                emission: Vec3::splat(le),
+                ..MaterialData::default()
+            },
+        ],
+        ..GltfDocument::default()
+    };
+    let path = write(dir.path(), "lamp.glb", &doc);
+    let scene = load_scene(&path);
+    let bvh = bvh(&scene);
+    let xs = [0.0f32, 0.15, 0.3, 0.45, 0.9, 1.5];
+    let at: Vec<(Vec3, Vec3)> = xs
+        .iter()
+        .map(|&x| (Vec3::new(x, 0.0, 0.1), Vec3::Y))
+        .collect();
+    let pts = points_at(&scene, &at);
+    let direct = direct_irradiance(
+        &scene,
+        &bvh,
+        &pts.positions,
+        &pts.normals,
+        DirectSamples::Auto,
+        3,
+        &|_| {},
+    );
+    for (i, &x) in xs.iter().enumerate() {
+        // The rectangle [−s, s]² split at the point's foot into four corner rectangles
+        // (signed where the foot lies outside).
+        let (px, pz, s, hh) = (f64::from(x), 0.1, f64::from(half), f64::from(h));
+        let part =
+            |u: f64, v: f64| u.signum() * v.signum() * corner_rectangle(u.abs(), v.abs(), hh);
+        let integral = part(s - px, s - pz)
+            + part(s + px, s - pz)
+            + part(s - px, s + pz)
+            + part(s + px, s + pz);
+        let want = f64::from(le) * integral;
+        let (e, se) = (
+            luminance(direct.irradiance[i]),
+            luminance(direct.standard_error[i]),
+        );
+        assert!(
+            (e - want).abs() <= 4.0 * se + 1e-9 * want,
+            "x = {x}: {e} ± {se} against {want}"
+        );
+        assert!(se <= 0.01 * want, "x = {x}: se {se} of {want}");
+    }
+    assert!(direct.shadow_rays > 0 && direct.area_samples >= 32 * xs.len() as u64);
+}
+
+#[test]
+fn a_point_sealed_under_a_box_reads_exactly_zero() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut meshes = vec![square("floor", 0.0, 6.0, 0, 1.0)];
+    meshes.extend(outward_box(
+        Vec3::new(-0.15, 0.0, -0.15),
+        Vec3::new(0.15, 0.6, 0.15),
+        0,
+    ));
+    let doc = GltfDocument {
+        meshes,
+        materials: vec![material("white", 0.8)],
+        lights: vec![point_light(Vec3::new(0.8, 2.0, 0.3), 10.0)],
+        ..GltfDocument::default()
+    };
+    let path = write(dir.path(), "box.glb", &doc);
+    let scene = load_scene(&path);
+    let bvh = bvh(&scene);
+    let at = [
+        (Vec3::new(0.0, 0.0, 0.0), Vec3::Y),
+        (Vec3::new(0.1, 0.0, -0.05), Vec3::Y),
+        (Vec3::new(0.9, 0.0, 0.0), Vec3::Y),
+    ];
+    let pts = points_at(&scene, &at);
+    for direct in [DirectMode::ShadowRays, DirectMode::Detp] {
+        for method in [detp::detp::Method::Raw, detp::detp::Method::DiscEmbree] {
+            let options = Options {
+                method: MethodChoice::Fixed(method),
+                photons: 200_000,
+                // Every sector ray of both points under the box meets its sides.
+                radius: Radius::Absolute(0.35),
+                direct,
+                ..Options::default()
+            };
+            let got = estimate(&scene, &bvh, &pts, &options, &|_| {}).unwrap();
+            for p in 0..2 {
+                assert_eq!(
+                    got.irradiance[p],
+                    DVec3::ZERO,
+                    "{direct} {method}: point {p}"
+                );
+                assert_eq!(got.standard_error[p], DVec3::ZERO);
+            }
+            assert!(
+                got.irradiance[2].x > 0.0,
+                "the floor outside the box is lit"
+            );
+            assert_eq!(got.stats["clip"]["sealed_points"], 2);
+        }
+    }
+}
+
+/// A floor (y = 0, x ≥ 0) meeting a wall (x = 0) in a concave corner, both black, under a
+/// point light: the only light is direct, known in closed form.
+fn corner_scene(dir: &std::path::Path) -> (Scene, detp::embree::TriangleScene) {
+    let doc = GltfDocument {
+        meshes: vec![
+            quad(
+                "floor",
+                [
+                    Vec3::new(0.0, 0.0, -1.0),
+                    Vec3::new(0.0, 0.0, 1.0),
+                    Vec3::new(2.0, 0.0, 1.0),
+                    Vec3::new(2.0, 0.0, -1.0),
+                ],
+                0,
+            ),
+            quad(
+                "wall",
+                [
+                    Vec3::new(0.0, 0.0, -1.0),
+                    Vec3::new(0.0, 2.0, -1.0),
+                    Vec3::new(0.0, 2.0, 1.0),
+                    Vec3::new(0.0, 0.0, 1.0),
+                ],
+                0,
+            ),
+        ],
+        materials: vec![material("black", 0.0)],
+        lights: vec![point_light(Vec3::new(0.3, 0.3, 0.0), 1.0)],
+        ..GltfDocument::default()
+    };
+    let path = write(dir, "corner.glb", &doc);
+    let scene = load_scene(&path);
+    let bvh = bvh(&scene);
+    (scene, bvh)
+}
+
+#[test]
+fn a_clipped_disc_has_the_area_of_the_disc_cut_by_the_wall() {
+    let dir = tempfile::tempdir().unwrap();
+    let (scene, bvh) = corner_scene(dir.path());
+    let d = 0.02f32;
+    for w in [0.0f32, 0.004, 0.01, 0.019, 0.03] {
+        let pts = points_at(&scene, &[(Vec3::new(w.max(1e-6), 0.0, 0.2), Vec3::Y)]);
+        let support = DiscSupport::clipped(&pts.discs(d), &scene, &bvh, 2048, &|_| {});
+        let (d, w) = (f64::from(d), f64::from(w.min(d)));
+        let cut = d * d * (w / d).acos() - w * (d * d - w * w).sqrt();
+        let want = PI * d * d - cut;
+        let got = support.areas()[0];
+        assert!(
+            (got - want).abs() < 2e-3 * PI * d * d,
+            "wall at {w}: area {got}, circle minus segment {want}"
+        );
+    }
+}
+
+#[test]
+fn a_point_by_a_concave_corner_matches_the_closed_form_within_four_standard_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let (scene, bvh) = corner_scene(dir.path());
+    let d = 0.02f32;
+    let xs = [0.003f32, 0.008, 0.015, 0.05];
+    let at: Vec<(Vec3, Vec3)> = xs
+        .iter()
+        .map(|&x| (Vec3::new(x, 0.0, 0.0), Vec3::Y))
+        .collect();
+    let pts = points_at(&scene, &at);
+    let light = DVec3::new(0.3, 0.3, 0.0);
+    let irradiance = |x: f64, z: f64| {
+        let l = light - DVec3::new(x, 0.0, z);
+        l.y / l.length().powi(3)
+    };
+    // The paper's pure estimator on clipped discs: DETP counts the direct light, so its
+    // expectation is the mean irradiance over the disc's part in front of the wall.
+    let options = Options {
+        method: MethodChoice::Fixed(detp::detp::Method::DiscEmbree),
+        photons: 2_000_000,
+        radius: Radius::Absolute(d),
+        direct: DirectMode::Detp,
+        clip_sectors: 256,
+        ..Options::default()
+    };
+    let got = estimate(&scene, &bvh, &pts, &options, &|_| {}).unwrap();
+    for (i, &x) in xs.iter().enumerate() {
+        let (x, d) = (f64::from(x), f64::from(d));
+        let (mut sum, mut area) = (0.0, 0.0);
+        let n = 400;
+        for a in 0..n {
+            for b in 0..n {
+                let (u, v) = (
+                    -d + 2.0 * d * (a as f64 + 0.5) / n as f64,
+                    -d + 2.0 * d * (b as f64 + 0.5) / n as f64,
+                );
+                if u * u + v * v <= d * d && x + u >= 0.0 {
+                    sum += irradiance(x + u, v);
+                    area += 1.0;
+                }
+            }
+        }
+        let want = sum / area;
+        let (e, se) = (got.irradiance[i].x, got.standard_error[i].x);
+        assert!(se > 0.0 && se < 0.1 * want, "x = {x}: se {se}");
+        assert!(
+            (e - want).abs() <= 4.0 * se,
+            "x = {x}: {e} ± {se} against the clipped disc's mean {want}"
+        );
+    }
+    // With shadow rays the same points are exact.
+    let exact = estimate(
+        &scene,
+        &bvh,
+        &pts,
+        &Options {
+            direct: DirectMode::ShadowRays,
+            ..options
+        },
+        &|_| {},
+    )
+    .unwrap();
+    for (i, &x) in xs.iter().enumerate() {
+        let want = irradiance(f64::from(x), 0.0);
+        assert!(
+            (exact.irradiance[i].x - want).abs() < 2e-5 * want,
+            "x = {x}"
+        );
+    }
+}
+
+#[test]
+fn auto_radius_shrinks_as_the_sixth_root_of_the_photons() {
+    let scene = load_scene(&cornell_path());
+    let small = detp::estimate::auto_radius(&scene, 1_000_000, 1.5);
+    let large = detp::estimate::auto_radius(&scene, 64_000_000, 1.5);
+    let ratio = f64::from(large.radius / small.radius);
+    assert!((ratio - 0.5).abs() < 1e-4, "64× the photons: d × {ratio}");
+    assert!(
+        (large.crossings_per_disc / small.crossings_per_disc - 16.0).abs() < 1e-9,
+        "crossings per disc grow as N^(2/3)"
+    );
+    // Expected crossings per disc: density × πd².
+    let crossings = small.landing_density * PI * f64::from(small.radius).powi(2);
+    assert!((crossings / small.crossings_per_disc - 1.0).abs() < 1e-4);
+}
