@@ -3,7 +3,7 @@
 use super::progress;
 use super::Failure;
 use detp::embree::{Device, TriangleScene};
-use detp::generate::{cornell, tree};
+use detp::generate::{cornell, room, tree};
 use detp::photon::{trace_photons, write_ray_file, RayFileHeader, TraceSettings, Tracer};
 use detp::scene::{self, LightKind, LoadOptions, Projection, Scene};
 use std::path::Path;
@@ -234,5 +234,14 @@ pub fn scene_cornell(out: &Path) -> Result<(), Failure> {
         .write(out)
         .map_err(|e| Failure::Input(format!("{}: cannot write ({e})", out.display())))?;
     println!("wrote {}", out.display());
+    Ok(())
+}
+
+pub fn scene_room(out: &Path) -> Result<(), Failure> {
+    let doc = room::room_scene();
+    doc.write(out)
+        .map_err(|e| Failure::Input(format!("{}: cannot write ({e})", out.display())))?;
+    let triangles: usize = doc.meshes.iter().map(|m| m.indices.len() / 3).sum();
+    println!("wrote {} ({triangles} triangles)", out.display());
     Ok(())
 }

@@ -112,6 +112,13 @@ enum SceneCommand {
         #[arg(long, value_name = "FILE")]
         out: PathBuf,
     },
+    /// A closed 5 m × 2.7 m × 4 m room: cabinets, two wall shelves with a point light
+    /// 1 cm under each board, a table with objects, and a ceiling lamp in an open shade.
+    Room {
+        /// Output file: .glb, or .gltf with the buffer embedded.
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+    },
 }
 
 #[derive(Subcommand)]
@@ -689,6 +696,7 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
             out,
         }) => commands::scene_tree(triangles, seed, &out),
         Command::Scene(SceneCommand::Cornell { out }) => commands::scene_cornell(&out),
+        Command::Scene(SceneCommand::Room { out }) => commands::scene_room(&out),
         Command::Bench(BenchCommand::Irradiance {
             scene,
             photons,
