@@ -96,7 +96,7 @@ fn streaming_is_suggested_when_stored_rays_do_not_fit() {
     let run = detp()
         .args([
             "--max-memory",
-            "20MB",
+            "2MB",
             "irradiance",
             cornell().to_str().unwrap(),
             "--samples",
@@ -116,7 +116,7 @@ fn streaming_is_suggested_when_stored_rays_do_not_fit() {
     let run = detp()
         .args([
             "--max-memory",
-            "20MB",
+            "2MB",
             "irradiance",
             cornell().to_str().unwrap(),
             "--samples",

@@ -84,6 +84,8 @@ fn batch_standard_errors_match_the_binomial_law() {
             "--radius",
             "0.05",
         ])
+        // DETP's own batch errors: the direct light by DETP, on the paper's whole disc.
+        .args(["--direct", "detp", "--clip", "off"])
         .args(["--method", "disc-embree", "--out", out.to_str().unwrap()])
         .output()
         .unwrap();
@@ -130,6 +132,8 @@ fn target_error_stops_early_and_reports_what_it_reached() {
                 "4e6",
                 "--radius",
                 "0.05",
+                "--direct",
+                "detp",
             ])
             .args([
                 "--target-error",

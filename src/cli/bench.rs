@@ -8,6 +8,7 @@ use detp::detp::points::{self, Points, Radius};
 use detp::detp::scan::{scan, SegmentSlices};
 use detp::detp::{estimate_timed, IndexReport, Method, MethodSettings};
 use detp::embree::{Device, TriangleScene};
+use detp::estimate::direct::{direct_irradiance, DirectSamples};
 use detp::generate::tree;
 use detp::geom::Disc;
 use detp::photon::{trace_photons, PhotonRng, RaySet, TraceSettings, Tracer};
@@ -146,6 +147,8 @@ pub struct IrradianceBench {
     pub cap_seconds: f64,
     /// disc-octree depth (None: down to the disc diameter, §4.2).
     pub octree_depth: Option<u32>,
+    /// Measure only the cost of clipping discs and of direct light.
+    pub parts_only: bool,
 }
 
 struct Row {
@@ -255,6 +258,10 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
         );
         photon_sets.push(rays);
     }
+    support_and_direct_costs(&scene, &bvh, &all, b.repeats);
+    if b.parts_only {
+        return Ok(());
+    }
     let inner = inner_loop_rate(
         photon_sets.last().expect("at least one photon count"),
         &all.discs(0.01 * scene.bounds.diagonal()),
@@ -360,6 +367,56 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
     }
     print_zones(&rows);
     Ok(())
+}
+
+/// What the accurate estimator adds to DETP, per point: clipping each disc (two rays per
+/// sector) and direct light by shadow rays, at 2 threads, medians of `repeats` runs.
+fn support_and_direct_costs(scene: &Scene, bvh: &TriangleScene, pts: &Points, repeats: usize) {
+    let d = 0.01 * scene.bounds.diagonal();
+    let discs = pts.discs(d);
+    println!("clipping {} discs of d = 1 % of the diagonal, and direct light at the same points:", discs.len());
+    println!();
+    println!("| part | rays per point | time (s) | µs per point | M rays/s |");
+    println!("| --- | --- | --- | --- | --- |");
+    let row = |part: String, rays: f64, times: Vec<f64>| {
+        let t = median(times);
+        let n = discs.len().max(1) as f64;
+        println!(
+            "| {part} | {:.1} | {t:.3} | {:.2} | {:.2} |",
+            rays / n,
+            t / n * 1e6,
+            rays / t / 1e6
+        );
+    };
+    for sectors in [8u32, 16, 32, 64] {
+        let mut times = Vec::new();
+        let mut rays = 0;
+        for _ in 0..repeats.max(1) {
+            let start = Instant::now();
+            let support = DiscSupport::clipped(&discs, scene, bvh, sectors, &|_| {});
+            times.push(start.elapsed().as_secs_f64());
+            rays = support.rays_cast();
+        }
+        row(format!("clip, {sectors} sectors"), rays as f64, times);
+    }
+    let mut times = Vec::new();
+    let mut rays = 0;
+    for _ in 0..repeats.max(1) {
+        let start = Instant::now();
+        let direct = direct_irradiance(
+            scene,
+            bvh,
+            &pts.positions,
+            &pts.normals,
+            DirectSamples::Auto,
+            1,
+            &|_| {},
+        );
+        times.push(start.elapsed().as_secs_f64());
+        rays = direct.shadow_rays;
+    }
+    row("direct light (auto samples)".into(), rays as f64, times);
+    println!();
 }
 
 /// Which method was fastest in each of the paper's zones of r = Δx/d (§3): over all

@@ -174,6 +174,10 @@ enum BenchCommand {
         /// disc-octree maximum depth (default: until voxels reach the disc diameter, §4.2).
         #[arg(long, value_parser = clap::value_parser!(u32).range(0..=20))]
         octree_depth: Option<u32>,
+        /// Measure only what the accurate estimator adds per point: clipping the discs
+        /// (rays per disc, at 8 to 64 sectors) and direct light (shadow rays per point).
+        #[arg(long)]
+        parts_only: bool,
     },
 }
 
@@ -755,6 +759,7 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
             max_raw_tests,
             cap_seconds,
             octree_depth,
+            parts_only,
         }) => bench::irradiance(&bench::IrradianceBench {
             scene,
             photons,
@@ -765,6 +770,7 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
             max_raw_tests: max_raw_tests as f64,
             cap_seconds,
             octree_depth,
+            parts_only,
         }),
         Command::Bench(BenchCommand::Trace {
             scene,

@@ -253,7 +253,7 @@ impl fmt::Display for Radius {
         match self {
             Radius::Absolute(r) => write!(f, "{r} m"),
             Radius::Relative(x) => write!(f, "{}% of the diagonal", x * 100.0),
-            Radius::Auto => f.write_str("auto: half the mean point spacing"),
+            Radius::Auto => f.write_str("auto, from the photon density"),
         }
     }
 }

@@ -16,7 +16,7 @@
 //! written (a ray file may be read). Imports point down: `detp`, `photon`, `embree`,
 //! `scene`, `geom`.
 //!
-//! ```no_run
+//! ```
 //! use detp::estimate::{estimate, Options};
 //! use detp::embree::{Device, TriangleScene};
 //! use detp::scene::{load, LoadOptions};
