@@ -399,19 +399,48 @@ fn reference_writes_irradiance_with_standard_errors() {
         out.to_str().unwrap(),
     ]);
     assert!(run.status.success(), "{}", text(&run.stderr));
+    assert!(text(&run.stdout).contains("heavy-tailed"));
     let text_out = std::fs::read_to_string(&out).unwrap();
     let mut lines = text_out.lines();
     assert_eq!(
         lines.next(),
-        Some("x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b")
+        Some("x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b,spp,max_share,max_shift")
     );
     let rows: Vec<Vec<f64>> = lines
         .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
         .collect();
     assert_eq!(rows.len(), 50);
-    assert!(rows.iter().all(|r| r.len() == 12
+    // The default --max-spp is 16 × --spp.
+    assert!(rows.iter().all(|r| r.len() == 15
         && r.iter().all(|v| v.is_finite())
-        && r[9..].iter().all(|&se| se >= 0.0)));
+        && r[9..12].iter().all(|&se| se >= 0.0)
+        && (r[12] == 64.0 || r[12] == 1024.0)
+        && (0.0..=1.0).contains(&r[13])
+        && r[14] >= 0.0));
+    // `detp compare` reads the file back, and files without the diagnostic too.
+    let old = dir.path().join("old.csv");
+    let twelve: String = text_out
+        .lines()
+        .map(|l| l.split(',').take(12).collect::<Vec<_>>().join(",") + "\n")
+        .collect();
+    std::fs::write(&old, twelve).unwrap();
+    for reference in [&out, &old] {
+        let compared = detp(&[
+            "compare",
+            cornell().to_str().unwrap(),
+            "--reference",
+            reference.to_str().unwrap(),
+            "--photons",
+            "1e4",
+            "--radius",
+            "2%",
+            "--methods",
+            "disc-embree",
+            "--out-dir",
+            dir.path().join("compare").to_str().unwrap(),
+        ]);
+        assert!(compared.status.success(), "{}", text(&compared.stderr));
+    }
     let bad = detp(&[
         "reference",
         cornell().to_str().unwrap(),

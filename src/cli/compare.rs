@@ -2,12 +2,11 @@
 
 use super::commands::{build_bvh, load_scene};
 use super::irradiance::PointSource;
+use super::reference::{read_reference, reference_csv};
 use super::{progress, Failure};
-use detp::detp::points::Points;
 use detp::detp::Method;
-use detp::reference::{irradiance, ReferenceResult, ReferenceSettings};
+use detp::reference::{irradiance, ReferenceSettings};
 use detp::report::compare::{self, CompareSettings};
-use glam::DVec3;
 use std::path::{Path, PathBuf};
 
 pub struct CompareArgs {
@@ -18,40 +17,6 @@ pub struct CompareArgs {
     pub settings: CompareSettings,
     pub out_dir: PathBuf,
     pub allow_external_files: bool,
-}
-
-/// Reads a `detp reference` CSV: its points and its irradiance with standard errors.
-fn read_reference(
-    path: &Path,
-    scene: &detp::scene::Scene,
-) -> Result<(Points, ReferenceResult), Failure> {
-    let err = |m: String| Failure::Input(format!("{}: {m}", path.display()));
-    let text = std::fs::read_to_string(path).map_err(|e| err(format!("cannot read ({e})")))?;
-    let mut lines = text.lines();
-    if lines.next().map(str::trim) != Some("x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b") {
-        return Err(err("not a detp reference file (expected the header x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b)".into()));
-    }
-    let mut pts = Points::default();
-    let mut result = ReferenceResult::default();
-    for (i, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let v: Vec<f64> = line
-            .split(',')
-            .map(|x| x.trim().parse::<f64>())
-            .collect::<Result<_, _>>()
-            .map_err(|_| err(format!("line {}: not numbers", i + 2)))?;
-        if v.len() != 12 || v.iter().any(|x| !x.is_finite()) {
-            return Err(err(format!("line {}: expected 12 finite values", i + 2)));
-        }
-        let world = DVec3::new(v[0], v[1], v[2]);
-        pts.positions.push((world - scene.origin).as_vec3());
-        pts.normals.push(
-            glam::Vec3::new(v[3] as f32, v[4] as f32, v[5] as f32).normalize_or(glam::Vec3::Y),
-        );
-        pts.world.push(world);
-        result.irradiance.push(DVec3::new(v[6], v[7], v[8]));
-        result.standard_error.push(DVec3::new(v[9], v[10], v[11]));
-    }
-    Ok((pts, result))
 }
 
 fn write(path: &Path, text: &str) -> Result<(), Failure> {
@@ -72,6 +37,8 @@ pub fn run(args: &CompareArgs) -> Result<(), Failure> {
             bar.set_prefix("reference");
             let settings = ReferenceSettings {
                 spp: args.spp,
+                max_spp: args.spp.saturating_mul(16),
+                tail_limit: detp::reference::DEFAULT_TAIL_LIMIT,
                 seed: args.settings.seed ^ 0x5EED,
                 max_depth: 100,
             };
@@ -85,12 +52,7 @@ pub fn run(args: &CompareArgs) -> Result<(), Failure> {
             );
             bar.finish_and_clear();
             let path = args.out_dir.join("reference.csv");
-            let text = super::irradiance::points_csv(
-                &pts,
-                &reference.irradiance,
-                &reference.standard_error,
-            );
-            write(&path, &text)?;
+            write(&path, &reference_csv(&pts, &reference))?;
             (pts, reference)
         }
         (None, None) => {

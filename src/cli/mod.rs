@@ -63,7 +63,8 @@ enum Command {
     /// vertices, as the lit scene in glTF.
     Irradiance(IrradianceFlags),
     /// Path-traced irradiance at points with a standard error per point: the independent
-    /// reference. CSV: x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b (W/m²).
+    /// reference. CSV: x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b (W/m²), then the tail
+    /// diagnostic spp,max_share,max_shift.
     Reference(ReferenceFlags),
     /// Speed against error: runs methods × photons × radii (× Q) on the same points, and
     /// writes compare.csv, compare.md and plots (SVG, PNG) of error against time and of
@@ -380,16 +381,31 @@ struct ReferenceFlags {
     /// N points uniform over the surface area (seeded by --seed).
     #[arg(long, value_name = "N", value_parser = parse_count)]
     samples: Option<u64>,
-    /// Paths per point; the standard error falls as 1/√spp.
+    /// Paths per point; the standard error falls as 1/√spp. Heavy-tailed points take
+    /// more (--max-spp).
     #[arg(long, default_value = "1024", value_parser = parse_count)]
     spp: u64,
+    /// Paths for a heavy-tailed point (default 16 × --spp). A pilot of --spp/4
+    /// independent paths per point, not part of the estimate, measures how far its
+    /// largest path moves its estimate; where that would exceed --tail-limit standard
+    /// errors at --spp paths, the point takes --max-spp paths instead. --max-spp at most
+    /// --spp fixes the count and skips the pilot.
+    #[arg(long, value_name = "N", value_parser = parse_count)]
+    max_spp: Option<u64>,
+    /// Standard errors by which one path may move a point's estimate before the point is
+    /// heavy-tailed (its sample variance then rests on a few paths). Reported per point
+    /// as max_shift.
+    #[arg(long, value_name = "Z", default_value_t = detp::reference::DEFAULT_TAIL_LIMIT, value_parser = parse_positive)]
+    tail_limit: f64,
     /// Random seed; the same seed gives the same result at any thread count.
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Path length cap (Russian roulette usually ends paths first).
     #[arg(long, default_value_t = 100)]
     max_depth: u32,
-    /// Output CSV (written atomically).
+    /// Output CSV: x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b (W/m²), then spp (paths in
+    /// the estimate), max_share (the largest path's share of it) and max_shift (standard
+    /// errors it moves without that path). Written atomically.
     #[arg(long, value_name = "FILE.csv")]
     out: PathBuf,
     #[command(flatten)]
@@ -413,7 +429,8 @@ struct CompareFlags {
     /// reference is path traced at the points and written to OUT_DIR/reference.csv.
     #[arg(long, value_name = "FILE.csv")]
     reference: Option<PathBuf>,
-    /// Paths per point for the reference, when it is computed.
+    /// Paths per point for the reference, when it is computed (heavy-tailed points take
+    /// up to 16 × as many, as `detp reference` does by default).
     #[arg(long, default_value = "1024", value_parser = parse_count)]
     spp: u64,
     /// Methods (comma-separated): raw, sphere-cache, disc-embree, disc-octree, photon-map.
@@ -461,6 +478,13 @@ fn parse_q(text: &str) -> Result<f32, String> {
         Ok(q)
     } else {
         Err(format!("Q must lie strictly between 0 and 1, not {text}"))
+    }
+}
+
+fn parse_positive(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(x) if x > 0.0 && x.is_finite() => Ok(x),
+        _ => Err(format!("'{text}' is not a positive number")),
     }
 }
 
@@ -630,6 +654,11 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
             },
             &detp::reference::ReferenceSettings {
                 spp: f.spp.clamp(1, u64::from(u32::MAX)) as u32,
+                max_spp: f
+                    .max_spp
+                    .unwrap_or(f.spp.saturating_mul(16))
+                    .clamp(1, u64::from(u32::MAX)) as u32,
+                tail_limit: f.tail_limit,
                 seed: f.seed,
                 max_depth: f.max_depth,
             },

@@ -8,26 +8,88 @@
 //! likewise, and emissive triangles by one area sample. Emission reached by the path's
 //! own directions is never added, since next-event estimation already counts it.
 //!
+//! Light from a punctual light relayed by one surface point y to a vertex x is found two
+//! ways, combined by multiple importance sampling (`paths`): y as the path's next vertex,
+//! and y drawn from the light as it emits, so that a hot spot under a light 1 cm from a
+//! board is found as often as it is lit rather than once in thousands of paths.
+//!
+//! Each point also gets a tail diagnostic (`tail`): how far its largest path moves its
+//! estimate. A pilot of independent paths measures it first; where it predicts that the
+//! estimate would rest on a few heavy paths, the point takes `max_spp` paths instead of
+//! `spp`. The pilot's paths are not part of the estimate, so the choice of the path count
+//! cannot bias it (a count chosen from the estimate's own paths would: stopping early
+//! where no heavy path has shown up yet keeps exactly the estimates that read low).
+//!
 //! It shares no estimator code with `detp` (no segments, no discs) and not the photon
 //! tracer's sampling either; it uses the scene model, the Embree triangle scene, and the
 //! scale-aware surface offset every ray needs.
 
+mod emission;
+mod paths;
+mod tail;
+
+pub use tail::Tail;
+
 use crate::embree::TriangleScene;
-use crate::geom::offset_off_surface;
 use crate::photon::PhotonRng;
-use crate::scene::{LightKind, Scene};
+use crate::scene::Scene;
 use glam::{DVec3, Vec3};
+use paths::PathTracer;
 use rayon::prelude::*;
-use std::f32::consts::PI;
+use tail::PathStats;
+
+/// The `max_shift` (standard errors one path may move an estimate) above which a point is
+/// heavy-tailed: its sample variance then rests on about four paths (the shift of one of k
+/// equal rare paths is 1/√k standard errors). Measured on the Cornell box at 1 024 paths,
+/// the z-scores against 65 536 paths spread 0.94–1.02 below a shift of 0.5 and 0.81–0.99
+/// up to 0.9, and 2.3 above: standard errors fail where one path makes the variance.
+pub const DEFAULT_TAIL_LIMIT: f64 = 0.5;
+
+/// Stream index of a point's first pilot path; the estimate's paths count from 0.
+const PILOT_STREAM: u64 = 1 << 63;
 
 /// What to estimate.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReferenceSettings {
-    /// Paths per point.
+    /// Paths per point (heavy-tailed points take more, up to `max_spp`).
     pub spp: u32,
+    /// The most paths a heavy-tailed point may take; at most `spp`, the path count is
+    /// fixed and no pilot is traced.
+    pub max_spp: u32,
+    /// `max_shift` above which a point is heavy-tailed.
+    pub tail_limit: f64,
     pub seed: u64,
     /// Path length cap (Russian roulette usually ends paths long before).
     pub max_depth: u32,
+}
+
+impl ReferenceSettings {
+    /// Whether a pilot decides each point's path count.
+    pub fn adaptive(&self) -> bool {
+        self.max_spp > self.spp.max(1)
+    }
+
+    /// Paths in a point's pilot: a quarter of `spp`, so that adapting costs a quarter more.
+    pub fn pilot_paths(&self) -> u32 {
+        (self.spp / 4).max(2)
+    }
+
+    /// The estimate's path count after a pilot with diagnostic `pilot`: `max_spp` when the
+    /// pilot's largest path would move an estimate of `spp` paths by more than `tail_limit`
+    /// standard errors, else `spp`. The shift is taken to fall as n^(−1/4) with the path
+    /// count n, between a light tail's 1/√n and a heavy tail's not at all (measured: the
+    /// Cornell box's shifts fall as n^(−0.3); those of a hot spot found by cosine sampling
+    /// alone do not fall from 256 to 4 096 paths). Once flagged, a point gets all
+    /// `max_spp` paths: a heavy tail is not trusted to shrink as the pilot suggests.
+    fn paths_after(&self, pilot: &Tail) -> u32 {
+        let spp = self.spp.max(1);
+        let shift_at_spp = pilot.max_shift * (f64::from(pilot.paths) / f64::from(spp)).powf(0.25);
+        if shift_at_spp > self.tail_limit {
+            self.max_spp.max(spp)
+        } else {
+            spp
+        }
+    }
 }
 
 /// Irradiance and its standard error per point (W/m², RGB).
@@ -35,154 +97,24 @@ pub struct ReferenceSettings {
 pub struct ReferenceResult {
     pub irradiance: Vec<DVec3>,
     pub standard_error: Vec<DVec3>,
+    /// Per point: the paths of its estimate and their tail diagnostic (empty for a
+    /// reference read back from a file written without them).
+    pub tails: Vec<Tail>,
 }
 
-/// Emissive triangles with an area CDF for next-event sampling.
-struct AreaLights {
-    triangles: Vec<u32>,
-    cdf: Vec<f64>,
-    total_area: f64,
-}
-
-impl AreaLights {
-    fn new(scene: &Scene) -> AreaLights {
-        let mut triangles = Vec::new();
-        let mut cdf = Vec::new();
-        let mut total = 0.0;
-        for t in 0..scene.triangles.len() as u32 {
-            if scene.material_of(t).is_emissive() {
-                total += f64::from(scene.triangle_area_normal(t).0);
-                triangles.push(t);
-                cdf.push(total);
-            }
-        }
-        AreaLights {
-            triangles,
-            cdf,
-            total_area: total,
-        }
-    }
-}
-
-struct Estimator<'a> {
-    scene: &'a Scene,
-    bvh: &'a TriangleScene,
-    area: AreaLights,
-    extent: f32,
-}
-
-/// Cosine-distributed direction about unit `n` (the unit disc's polar map, lifted).
-fn cosine_direction(n: Vec3, rng: &mut PhotonRng) -> Vec3 {
-    let (u1, u2) = (rng.uniform(), rng.uniform());
-    let r = u1.sqrt();
-    let phi = 2.0 * PI * u2;
-    let helper = if n.x.abs() > 0.9 { Vec3::Y } else { Vec3::X };
-    let t = n.cross(helper).normalize();
-    let b = n.cross(t);
-    (t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).max(0.0).sqrt()).normalize()
-}
-
-impl Estimator<'_> {
-    /// Whether nothing blocks the way from `from` (already off its surface) along `dir` for
-    /// `distance` (short of the target by a relative margin).
-    fn visible(&self, from: Vec3, dir: Vec3, distance: f32) -> bool {
-        self.bvh
-            .intersect(from, dir, 0.0, distance * (1.0 - 1e-4))
-            .is_none()
+impl ReferenceResult {
+    /// Points whose estimate took more than `spp` paths.
+    pub fn extended(&self, spp: u32) -> usize {
+        self.tails.iter().filter(|t| t.paths > spp).count()
     }
 
-    /// Direct irradiance at `x` on the side of unit normal `n`.
-    fn direct(&self, x: Vec3, n: Vec3, rng: &mut PhotonRng) -> Vec3 {
-        let origin = offset_off_surface(x, n, self.extent);
-        let mut e = Vec3::ZERO;
-        for light in &self.scene.lights {
-            match light.kind {
-                LightKind::Directional => {
-                    let to_light = -light.direction;
-                    let cos = n.dot(to_light);
-                    if cos > 0.0
-                        && self
-                            .bvh
-                            .intersect(origin, to_light, 0.0, f32::INFINITY)
-                            .is_none()
-                    {
-                        e += light.intensity * cos;
-                    }
-                }
-                LightKind::Point | LightKind::Spot { .. } => {
-                    let d = light.position - origin;
-                    let r2 = d.length_squared();
-                    if r2 <= 0.0 {
-                        continue;
-                    }
-                    let r = r2.sqrt();
-                    let to_light = d / r;
-                    let cos = n.dot(to_light);
-                    let falloff = light.angular_falloff(light.direction.dot(-to_light));
-                    if cos > 0.0 && falloff > 0.0 && self.visible(origin, to_light, r) {
-                        e += light.intensity * (falloff * cos / r2);
-                    }
-                }
-            }
-        }
-        if self.area.total_area > 0.0 {
-            let u = rng.uniform_f64() * self.area.total_area;
-            let k = self
-                .area
-                .cdf
-                .partition_point(|&c| c <= u)
-                .min(self.area.cdf.len() - 1);
-            let t = self.area.triangles[k];
-            let [a, b, c] = self.scene.triangle_vertices(t);
-            let (_, light_normal) = self.scene.triangle_area_normal(t);
-            let su = rng.uniform().sqrt();
-            let v = rng.uniform();
-            let y = a * (1.0 - su) + b * (su * (1.0 - v)) + c * (su * v);
-            let d = y - origin;
-            let r2 = d.length_squared();
-            if r2 > 0.0 {
-                let r = r2.sqrt();
-                let w = d / r;
-                let cos_x = n.dot(w);
-                let material = self.scene.material_of(t);
-                let cos_y = -light_normal.dot(w);
-                let cos_y = if material.double_sided {
-                    cos_y.abs()
-                } else {
-                    cos_y
-                };
-                if cos_x > 0.0 && cos_y > 0.0 && self.visible(origin, w, r) {
-                    // Le·cos·cos/r² over the area pdf 1/A_total.
-                    e += material.emission * (cos_x * cos_y / r2 * self.area.total_area as f32);
-                }
-            }
-        }
-        e
-    }
-
-    /// One path's estimate of E at `p` with unit normal `n`.
-    fn sample(&self, p: Vec3, n: Vec3, rng: &mut PhotonRng, max_depth: u32) -> Vec3 {
-        let mut total = self.direct(p, n, rng);
-        let mut beta = Vec3::ONE;
-        let (mut x, mut facing) = (p, n);
-        for _ in 0..max_depth {
-            let dir = cosine_direction(facing, rng);
-            let origin = offset_off_surface(x, facing, self.extent);
-            let Some(hit) = self.bvh.intersect(origin, dir, 0.0, f32::INFINITY) else {
-                break;
-            };
-            let albedo = self.scene.material_of(hit.triangle).albedo;
-            let survival = albedo.max_element().min(1.0);
-            if survival <= 0.0 || rng.uniform() >= survival {
-                break;
-            }
-            beta *= albedo / survival;
-            x = origin + hit.t * dir;
-            let ng = hit.normal.normalize();
-            facing = if ng.dot(dir) < 0.0 { ng } else { -ng };
-            total += beta * self.direct(x, facing, rng);
-        }
-        total
+    /// Points whose estimate is heavy-tailed even so: its standard error rests on a few
+    /// paths.
+    pub fn heavy_tailed(&self, tail_limit: f64) -> usize {
+        self.tails
+            .iter()
+            .filter(|t| t.max_shift > tail_limit)
+            .count()
     }
 }
 
@@ -196,14 +128,8 @@ pub fn irradiance(
     settings: &ReferenceSettings,
     progress: &(dyn Fn(u64) + Sync),
 ) -> ReferenceResult {
-    let estimator = Estimator {
-        scene,
-        bvh,
-        area: AreaLights::new(scene),
-        extent: scene.extent(),
-    };
-    let spp = settings.spp.max(1);
-    let per_point: Vec<(DVec3, DVec3)> = points
+    let tracer = PathTracer::new(scene, bvh);
+    let per_point: Vec<(DVec3, DVec3, Tail)> = points
         .par_iter()
         .zip(normals)
         .enumerate()
@@ -212,24 +138,31 @@ pub fn irradiance(
                 ^ (i as u64)
                     .wrapping_mul(0xA24B_AED4_963E_E407)
                     .rotate_left(17);
-            let (mut sum, mut sum2) = (DVec3::ZERO, DVec3::ZERO);
-            for s in 0..spp {
-                let mut rng = PhotonRng::for_photon(key, u64::from(s));
-                let e = estimator
-                    .sample(*p, *n, &mut rng, settings.max_depth)
-                    .as_dvec3();
-                sum += e;
-                sum2 += e * e;
-            }
+            let trace = |first: u64, count: u32| {
+                let mut stats = PathStats::default();
+                for s in 0..u64::from(count) {
+                    let mut rng = PhotonRng::for_photon(key, first + s);
+                    stats.add(
+                        tracer
+                            .sample(*p, *n, &mut rng, settings.max_depth)
+                            .as_dvec3(),
+                    );
+                }
+                stats
+            };
+            let paths = if settings.adaptive() {
+                settings.paths_after(&trace(PILOT_STREAM, settings.pilot_paths()).tail())
+            } else {
+                settings.spp.max(1)
+            };
+            let stats = trace(0, paths);
             progress(1);
-            let m = f64::from(spp);
-            let mean = sum / m;
-            let variance = ((sum2 / m - mean * mean) * (m / (m - 1.0).max(1.0))).max(DVec3::ZERO);
-            (mean, (variance / m).map(f64::sqrt))
+            (stats.mean(), stats.standard_error(), stats.tail())
         })
         .collect();
     ReferenceResult {
         irradiance: per_point.iter().map(|r| r.0).collect(),
         standard_error: per_point.iter().map(|r| r.1).collect(),
+        tails: per_point.iter().map(|r| r.2).collect(),
     }
 }
