@@ -194,7 +194,7 @@ fn cabinets_are_closed_boxes_standing_on_the_floor() {
 }
 
 #[test]
-fn the_lamp_light_is_inside_its_open_bottomed_shade() {
+fn the_lamp_light_is_inside_its_open_shade() {
     let (scene, bvh) = room();
     let lamp = scene
         .lights
@@ -202,7 +202,7 @@ fn the_lamp_light_is_inside_its_open_bottomed_shade() {
         .find(|l| l.name == "ceiling lamp")
         .expect("the ceiling lamp");
     // Sideways and obliquely up, every ray meets the shade close by.
-    for elevation in [0.0f32, 0.3, 0.8, 1.5] {
+    for elevation in [0.0f32, 0.3, 0.8] {
         for k in 0..24 {
             let phi = 2.0 * PI * (k as f32 + 0.5) / 24.0;
             let direction = Vec3::new(
@@ -220,6 +220,16 @@ fn the_lamp_light_is_inside_its_open_bottomed_shade() {
             );
             assert!(hit.t < 0.5, "shade {} m away", hit.t);
         }
+    }
+    // Steeply up it shines out of the open top onto the ceiling (or the cord).
+    for k in 0..8 {
+        let phi = 2.0 * PI * (k as f32 + 0.5) / 8.0;
+        let up = Vec3::new(0.25 * phi.cos(), 1.0, 0.25 * phi.sin()).normalize();
+        let hit = bvh
+            .intersect(lamp.position, up, 0.0, f32::INFINITY)
+            .unwrap();
+        let name = material_name(&scene, hit.triangle);
+        assert!(name == "ceiling" || name == "lamp cord", "{name}");
     }
     // Straight down it shines out of the open bottom onto the table top.
     let down = bvh

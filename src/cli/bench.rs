@@ -374,7 +374,10 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
 fn support_and_direct_costs(scene: &Scene, bvh: &TriangleScene, pts: &Points, repeats: usize) {
     let d = 0.01 * scene.bounds.diagonal();
     let discs = pts.discs(d);
-    println!("clipping {} discs of d = 1 % of the diagonal, and direct light at the same points:", discs.len());
+    println!(
+        "clipping {} discs of d = 1 % of the diagonal, and direct light at the same points:",
+        discs.len()
+    );
     println!();
     println!("| part | rays per point | time (s) | µs per point | M rays/s |");
     println!("| --- | --- | --- | --- | --- |");

@@ -46,8 +46,9 @@ pub struct DiscSupport {
     sectors: u32,
     /// Squared free radius per disc and sector (disc-major).
     free_squared: Vec<f32>,
-    /// The tangent frame sectors are measured in, per disc.
-    frames: Vec<(Vec3, Vec3)>,
+    /// Per disc, the smallest squared free radius: a crossing within it counts whatever
+    /// its sector, so most crossings are decided without finding their sector.
+    inner_squared: Vec<f32>,
     /// Support area per disc (m²).
     areas: Vec<f64>,
     /// Sector rays cast.
@@ -60,7 +61,7 @@ impl DiscSupport {
         DiscSupport {
             sectors: 0,
             free_squared: Vec::new(),
-            frames: Vec::new(),
+            inner_squared: Vec::new(),
             areas: discs.iter().map(|d| disc_area(d.radius)).collect(),
             rays_cast: 0,
         }
@@ -79,7 +80,7 @@ impl DiscSupport {
         }
         let k = sectors as usize;
         let extent = scene.extent();
-        let per_disc: Vec<((Vec3, Vec3), Vec<f32>)> = discs
+        let per_disc: Vec<Vec<f32>> = discs
             .par_iter()
             .map(|disc| {
                 let frame = orthonormal_basis(disc.normal);
@@ -111,22 +112,24 @@ impl DiscSupport {
                     free.fill(0.0);
                 }
                 progress(1);
-                (frame, free)
+                free
             })
             .collect();
         let mut support = DiscSupport {
             sectors,
             free_squared: Vec::with_capacity(discs.len() * k),
-            frames: Vec::with_capacity(discs.len()),
+            inner_squared: Vec::with_capacity(discs.len()),
             areas: Vec::with_capacity(discs.len()),
             rays_cast: (2 * discs.len() * k) as u64,
         };
-        for (frame, free) in per_disc {
+        for free in per_disc {
             // Σ free²·π/K, summed in sector order in f64.
             let area = free.iter().map(|&f| f64::from(f)).sum::<f64>() * std::f64::consts::PI
                 / f64::from(sectors);
-            support.frames.push(frame);
             support.areas.push(area);
+            support
+                .inner_squared
+                .push(free.iter().copied().fold(f32::INFINITY, f32::min));
             support.free_squared.extend(free);
         }
         support
@@ -168,12 +171,18 @@ impl DiscSupport {
             direction.z,
             disc,
         );
+        let r2 = px * px + py * py + pz * pz;
+        if r2 <= self.inner_squared[index] {
+            return true;
+        }
+        // The frame is the one the sector rays were cast in: the same function of the
+        // same normal.
+        let (t, b) = orthonormal_basis(disc.normal);
         let p = Vec3::new(px, py, pz);
-        let (t, b) = self.frames[index];
         let angle = p.dot(b).atan2(p.dot(t));
         let k = self.sectors as usize;
         let sector = (((angle + PI) * (k as f32 / (2.0 * PI))) as usize).min(k - 1);
-        px * px + py * py + pz * pz <= self.free_squared[index * k + sector]
+        r2 <= self.free_squared[index * k + sector]
     }
 }
 
@@ -215,7 +224,7 @@ mod tests {
             let support = DiscSupport {
                 sectors,
                 free_squared: free,
-                frames: vec![frame],
+                inner_squared: vec![0.25],
                 areas: vec![0.0],
                 rays_cast: 0,
             };

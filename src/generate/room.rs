@@ -1,15 +1,18 @@
 //! An interior whose light is hard for density estimation: a closed room with cabinets,
 //! two wall shelves each with a point light 1 cm under its board, a table with a few
-//! objects on it, and a ceiling lamp whose point light sits inside an open-bottom shade.
+//! objects on it, and a ceiling lamp whose point light sits inside a shade open at both ends.
 //!
 //! The room is 5 m × 2.7 m × 4 m (x, y, z; metres, Y up), its corner at the origin and the
 //! floor at y = 0. Walls, floor and ceiling are single-sided and look into the room; every
-//! object is a closed box (or prism) looking out, except the shade, which is open below and
-//! double-sided. Contacts are exact: cabinets and legs stand on the floor plane, boards and
+//! object is a closed box (or prism) looking out, except the shade, which is open above and
+//! below and double-sided. Contacts are exact: cabinets and legs stand on the floor plane, boards and
 //! one cabinet are flush with a wall, objects lie on the table top. What makes it hard is
 //! the light: the shelf lights put a near-singular hot spot on the boards' undersides, the
-//! lamp throws light only through its opening, so the ceiling and most of the walls are
-//! lit indirectly, and the flush contacts hide surfaces that must get no light at all.
+//! lamp throws light only through its two openings — a pool on the table and floor, a spot
+//! on the ceiling — so most of the walls are lit indirectly, its shade's inside holds a hot
+//! ring close to the light, and the flush contacts hide surfaces that must get no light.
+//! (The shade is open above so that the independent path-traced reference converges here
+//! at all: with the ceiling lit only after two bounces it needed ~50 CPU-minutes for 0.5 %.)
 //!
 //! It builds a [`GltfDocument`] and touches nothing else: not the scene model, not Embree,
 //! so the room is read back through the same loader as any file. There is no randomness:
@@ -82,8 +85,7 @@ const TABLE_LEG_INSET: f32 = 0.05;
 pub const LAMP_LIGHT: Vec3 = Vec3::new(2.45, 2.08, 1.95);
 /// Point intensity of the lamp (W/sr).
 pub const LAMP_INTENSITY: f32 = 40.0;
-/// The shade: an eight-sided frustum around the lamp's vertical axis, open below, closed
-/// above so that the ceiling gets no direct light.
+/// The shade: an eight-sided frustum around the lamp's vertical axis, open at both ends.
 const SHADE_SIDES: u32 = 8;
 const SHADE_BOTTOM: (f32, f32) = (1.95, 0.28);
 const SHADE_TOP: (f32, f32) = (2.25, 0.12);
@@ -208,7 +210,7 @@ fn prism_mesh(name: &str, base: &Block, material: usize) -> MeshData {
     mesh
 }
 
-/// The lamp shade: frustum sides and a cap, open below.
+/// The lamp shade: the frustum's sides, open at both ends.
 fn shade_mesh(material: usize) -> MeshData {
     let mut mesh = empty_mesh("lamp shade", material);
     let ring = |(y, r): (f32, f32)| -> Vec<Vec3> {
@@ -231,7 +233,6 @@ fn shade_mesh(material: usize) -> MeshData {
         out.y = 0.0;
         push_polygon(&mut mesh, &quad, out);
     }
-    push_polygon(&mut mesh, &top, Vec3::Y);
     mesh
 }
 
@@ -473,10 +474,10 @@ mod tests {
         for mesh in &doc.meshes[6..] {
             let open = open_edges(&[mesh]);
             if mesh.name == "lamp shade" {
-                assert_eq!(open.len(), SHADE_SIDES as usize);
+                assert_eq!(open.len(), 2 * SHADE_SIDES as usize);
                 assert!(open
                     .iter()
-                    .all(|(a, b)| a.y == SHADE_BOTTOM.0 && b.y == SHADE_BOTTOM.0));
+                    .all(|(a, b)| a.y == b.y && (a.y == SHADE_BOTTOM.0 || a.y == SHADE_TOP.0)));
                 continue;
             }
             assert!(open.is_empty(), "{} is not closed", mesh.name);
