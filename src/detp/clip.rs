@@ -10,8 +10,10 @@
 //! bounds the sector: its free radius is the distance along the plane to that surface (d
 //! when nothing is met). The in-plane ray finds walls and objects standing on the surface;
 //! the raised one finds a roof low over the point (a lamp a few millimetres below the
-//! ceiling, a cabinet's floor over a slit), under which the irradiance changes on the
-//! scale of the roof's height, not of d. A crossing at distance ρ from the
+//! ceiling, a cabinet's side over the wall beside it) and, at 45°, cuts the sector at the
+//! roof's height: under a roof the irradiance changes on that scale, not on d's (45° did
+//! best of 30°, 45° and 60° in the room, README "Accurate irradiance"). A crossing at
+//! distance ρ from the
 //! centre in sector k counts only when ρ ≤ free_k, and the estimate divides by the clipped
 //! area A = Σₖ free_k²·π/K instead of πd², so a locally uniform irradiance is still
 //! estimated without bias.
@@ -37,7 +39,7 @@ use std::f32::consts::PI;
 /// Sectors per disc by default: 32 (README, "Clipped discs", for the measurements).
 pub const DEFAULT_SECTORS: u32 = 32;
 /// Elevation of each sector's second ray above the tangent plane.
-pub const RAISE_DEGREES: f32 = 30.0;
+pub const RAISE_DEGREES: f32 = 45.0;
 
 /// Each disc's support: the whole disc, or the disc clipped per sector.
 #[derive(Debug, Clone, PartialEq)]

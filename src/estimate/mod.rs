@@ -280,11 +280,12 @@ struct SegmentCounts {
 }
 
 impl SegmentCounts {
-    fn of(rays: &RaySet, photons: u64) -> SegmentCounts {
+    /// The counts of `parts`, the segments of `photons` photons.
+    fn of(parts: &[RaySet], photons: u64) -> SegmentCounts {
         let p = photons.max(1) as f64;
         SegmentCounts {
-            segments_per_photon: rays.len() as f64 / p,
-            landings_per_photon: rays.landed_count() as f64 / p,
+            segments_per_photon: parts.iter().map(RaySet::len).sum::<usize>() as f64 / p,
+            landings_per_photon: parts.iter().map(RaySet::landed_count).sum::<usize>() as f64 / p,
         }
     }
 }
@@ -341,22 +342,7 @@ pub fn estimate(
     };
     let photons = file_rays.as_ref().map_or(options.photons, |(p, _)| *p);
     let counts = match &file_rays {
-        Some((p, parts)) => {
-            let all = parts.iter().fold(
-                SegmentCounts {
-                    segments_per_photon: 0.0,
-                    landings_per_photon: 0.0,
-                },
-                |acc, part| {
-                    let c = SegmentCounts::of(part, *p);
-                    SegmentCounts {
-                        segments_per_photon: acc.segments_per_photon + c.segments_per_photon,
-                        landings_per_photon: acc.landings_per_photon + c.landings_per_photon,
-                    }
-                },
-            );
-            all
-        }
+        Some((p, parts)) => SegmentCounts::of(parts, *p),
         None => {
             // Every k-th photon of the run itself, so the pilot sees the run's emitters.
             let subset = PhotonSubset {
@@ -364,7 +350,7 @@ pub fn estimate(
                 step: (photons / PILOT_PHOTONS).max(1),
             };
             let (rays, _) = trace_subset(&tracer, &settings, subset, depth_from, &|_| {});
-            SegmentCounts::of(&rays, subset.len(photons))
+            SegmentCounts::of(std::slice::from_ref(&rays), subset.len(photons))
         }
     };
     let segments = counts.segments_per_photon * photons as f64;
