@@ -2,7 +2,8 @@
 //! with photons traced through glTF scenes by Intel Embree.
 //!
 //! Layers, imports pointing down only: `cli` (in the binary) → `report` / `generate` /
-//! `render` → `detp` / `reference` → `photon` →
+//! `render` → `estimate` (the pipeline: one call from points and options to irradiance,
+//! standard errors and statistics; see its example) → `detp` / `reference` → `photon` →
 //! `scene` / `embree` → `geom`, `atomic`. `embree` is the only module with `unsafe`.
 
 pub mod atomic;

@@ -4,17 +4,17 @@
 //! Run from the Embree 4 build with the Embree 3 build's outputs (CI does this through
 //! `scripts/test-debian13`); the directory named by `DETP_EMBREE3_RESULTS` holds
 //! `rays.bin` (`detp trace` of the Cornell box) and `irradiance.csv` (`detp irradiance
-//! --method raw --radius 1%` on those rays).
+//! --samples 500 --seed 7 --method raw --radius 1%` on those rays, the default estimator).
 
 mod common;
 
 use common::*;
-use detp::detp::clip::DiscSupport;
-use detp::detp::{estimate, Method, MethodSettings};
+use detp::detp::points::{self, Radius};
+use detp::detp::Method;
 use detp::embree::Device;
-use detp::geom::Disc;
+use detp::estimate::{MethodChoice, Options};
 use detp::photon::{read_ray_file, trace_photons, TraceSettings, Tracer};
-use glam::{DVec3, Vec3};
+use glam::DVec3;
 use std::path::PathBuf;
 
 #[test]
@@ -68,8 +68,9 @@ fn embree_3_and_4_give_the_same_rays_and_irradiance() {
         );
     }
 
-    // The Embree 3 build's irradiance at its points (from the CLI), recomputed here by
-    // every method.
+    // The Embree 3 build's irradiance at its points (from the CLI: the default estimator,
+    // with direct light by occlusion queries and discs clipped by closest-hit rays),
+    // recomputed here through the same pipeline by every method.
     let text = std::fs::read_to_string(dir.join("irradiance.csv")).unwrap();
     let rows: Vec<Vec<f64>> = text
         .lines()
@@ -77,50 +78,36 @@ fn embree_3_and_4_give_the_same_rays_and_irradiance() {
         .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
         .collect();
     assert!(rows.len() >= 100);
-    let radius = 0.01 * scene.bounds.diagonal();
-    let discs: Vec<Disc> = rows
-        .iter()
-        .map(|r| Disc {
-            centre: (DVec3::new(r[0], r[1], r[2]) - scene.origin).as_vec3(),
-            normal: Vec3::new(r[3] as f32, r[4] as f32, r[5] as f32).normalize(),
-            radius,
-        })
-        .collect();
+    // The CLI's `--samples 500 --seed 7`: area samples involve no Embree query.
+    let pts = points::samples(&scene, rows.len(), 7);
     let expected: Vec<DVec3> = rows.iter().map(|r| DVec3::new(r[6], r[7], r[8])).collect();
     assert!(expected.iter().any(|e| e.x > 0.0));
-    let method_settings = MethodSettings {
-        q: 0.65,
-        octree_depth: None,
-        scene_radius: scene.bounding_radius(),
-    };
     for method in [
         Method::Raw,
         Method::SphereCache,
         Method::DiscEmbree,
         Method::DiscOctree,
     ] {
-        let whole = DiscSupport::whole(&discs);
-        let (crossings, _) = estimate(
-            method,
-            &rays,
-            &discs,
-            &whole,
-            &method_settings,
-            &device,
-            false,
-        )
-        .unwrap();
-        let e = crossings.irradiance(&whole);
+        let options = Options {
+            method: MethodChoice::Fixed(method),
+            rays: Some(dir.join("rays.bin")),
+            radius: Radius::Relative(0.01),
+            seed: 7,
+            ..Options::default()
+        };
+        let e = detp::estimate::estimate(&scene, &bvh, &pts, &options, &|_| {})
+            .unwrap()
+            .irradiance;
         let worst = e
             .iter()
             .zip(&expected)
             .map(|(a, b)| ((*a - *b).abs() / b.abs().max(DVec3::splat(1e-300))).max_element())
             .fold(0.0f64, f64::max);
-        // The rays are identical, so only float reassociation separates the two: the CLI
-        // averages 16 photon batches, this sums the run at once (measured: 4e-16).
+        // The same rays, the same pipeline: only the CSV's decimal round trip separates
+        // the two, if the versions' hits and occlusions agree.
         assert!(
             worst <= 1e-12,
-            "{method} on Embree 4 differs from raw on Embree 3 by up to {worst:e} (relative)"
+            "{method} on Embree 4 differs from Embree 3's by up to {worst:e} (relative)"
         );
     }
 }

@@ -307,8 +307,9 @@ struct EstimationFlags {
     /// paper's pure estimator: DETP counts all light).
     #[arg(long, default_value = "shadow-rays", value_parser = parse_direct)]
     direct: detp::estimate::DirectMode,
-    /// With --direct shadow-rays: samples of the emissive surfaces per point, or auto
-    /// (rounds of 8 until the relative standard error is below 0.5 %, 32 to 1024).
+    /// With --direct shadow-rays: samples of the emissive surfaces per point (whole rounds
+    /// of 8, at least 16), or auto (rounds of 8 until the relative standard error is below
+    /// 0.5 %, 128 to 1024).
     #[arg(long, default_value = "auto", value_parser = parse_direct_samples)]
     direct_samples: detp::estimate::direct::DirectSamples,
     /// Clip each disc by the geometry around it (on), or use the paper's whole disc (off).

@@ -35,7 +35,8 @@ pub const AUTO_MAX_ROUNDS: u32 = 128;
 pub enum DirectSamples {
     /// Until the relative standard error is below 0.5 % (128 to 1024 samples).
     Auto,
-    /// This many, rounded up to whole rounds of 8.
+    /// This many, rounded up to whole rounds of 8, and at least two rounds (so that their
+    /// spread gives a standard error).
     Fixed(u32),
 }
 
@@ -232,7 +233,7 @@ pub fn direct_irradiance(
     let (min_rounds, max_rounds) = match samples {
         DirectSamples::Auto => (AUTO_MIN_ROUNDS, AUTO_MAX_ROUNDS),
         DirectSamples::Fixed(n) => {
-            let rounds = n.div_ceil(ROUND);
+            let rounds = n.div_ceil(ROUND).max(2);
             (rounds, rounds)
         }
     };
