@@ -1,10 +1,10 @@
-//! `detp compare`: the speed-against-error sweep, written as CSV, Markdown and plots.
+//! `detp compare`: the speed-against-error sweep against a path-traced reference, written
+//! as CSV, Markdown (with the headline) and plots.
 
 use super::commands::{build_bvh, load_scene};
 use super::irradiance::PointSource;
 use super::{progress, Failure};
 use detp::detp::points::Points;
-use detp::detp::Method;
 use detp::reference::{irradiance, ReferenceResult, ReferenceSettings};
 use detp::report::compare::{self, CompareSettings};
 use glam::DVec3;
@@ -14,7 +14,7 @@ pub struct CompareArgs {
     pub scene: PathBuf,
     pub points: Option<PointSource>,
     pub reference: Option<PathBuf>,
-    pub spp: u32,
+    pub reference_spp: u32,
     pub settings: CompareSettings,
     pub out_dir: PathBuf,
     pub allow_external_files: bool,
@@ -71,7 +71,7 @@ pub fn run(args: &CompareArgs) -> Result<(), Failure> {
             let bar = progress::bar(pts.len() as u64, "points");
             bar.set_prefix("reference");
             let settings = ReferenceSettings {
-                spp: args.spp,
+                spp: args.reference_spp,
                 seed: args.settings.seed ^ 0x5EED,
                 max_depth: 100,
             };
@@ -106,28 +106,24 @@ pub fn run(args: &CompareArgs) -> Result<(), Failure> {
         )));
     }
     let s = &args.settings;
-    let per_radius = s.methods.len()
-        + if s.methods.contains(&Method::SphereCache) {
-            s.q_values.len() - 1
-        } else {
-            0
-        };
-    let bar = progress::bar(
-        (s.photons.len() * s.radii.len() * per_radius) as u64,
-        "runs",
-    );
+    let bar = progress::bar(compare::run_count(s) as u64, "runs");
     bar.set_prefix("compare");
-    let rows = compare::run(&scene, &bvh, &pts, &reference, s, &|| bar.inc(1))
-        .map_err(|e| Failure::Internal(e.to_string()))?;
+    let result = compare::run(&scene, &bvh, &pts, &reference, s, &|| bar.inc(1))?;
     bar.finish_and_clear();
-    write(&args.out_dir.join("compare.csv"), &compare::csv(&rows))?;
-    let table = compare::markdown(&rows);
+    write(
+        &args.out_dir.join("compare.csv"),
+        &compare::csv(&result.rows),
+    )?;
+    let table = compare::markdown(&result);
     write(&args.out_dir.join("compare.md"), &table)?;
-    let name = args
-        .scene
-        .file_stem()
-        .map_or("scene".into(), |n| n.to_string_lossy().into_owned());
-    detp::output::plot::write_plots(&args.out_dir, &compare::plot_rows(&rows), &name)
+    let name = format!(
+        "{}, {} points",
+        args.scene
+            .file_stem()
+            .map_or("scene".into(), |n| n.to_string_lossy().into_owned()),
+        pts.len()
+    );
+    detp::output::plot::write_plots(&args.out_dir, &compare::plot_rows(&result.rows), &name)
         .map_err(Failure::Input)?;
     print!("{table}");
     println!(

@@ -236,11 +236,16 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
     phases.lap("write_seconds");
 
     let mean = irradiance.iter().copied().sum::<DVec3>() / irradiance.len().max(1) as f64;
+    let kernel = match stats.get("k") {
+        Some(k) if method == detp::detp::Method::PhotonMap => {
+            format!("k = {k} ({})", args.estimation.k)
+        }
+        _ => format!("d = {radius:.5} m ({})", args.estimation.radius),
+    };
     println!(
-        "{}: {} points, d = {radius:.5} m ({}), mean E = ({:.5}, {:.5}, {:.5}) W/m²; wrote {}",
+        "{}: {} points, {kernel}, mean E = ({:.5}, {:.5}, {:.5}) W/m²; wrote {}",
         method,
         pts.len(),
-        args.estimation.radius,
         mean.x,
         mean.y,
         mean.z,

@@ -65,9 +65,12 @@ enum Command {
     /// Path-traced irradiance at points with a standard error per point: the independent
     /// reference. CSV: x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b (W/m²).
     Reference(ReferenceFlags),
-    /// Speed against error: runs methods × photons × radii (× Q) on the same points, and
-    /// writes compare.csv, compare.md and plots (SVG, PNG) of error against time and of
-    /// time against r = Δx/d, with the error of each run against a path-traced reference.
+    /// Speed against error: DETP (methods × photons × radii × Q), the photon map
+    /// (photons × k), the landing estimator (photons × radii) and per-point path tracing
+    /// (× paths per point) on the same points, each timed and measured against a
+    /// path-traced reference. Writes compare.csv, compare.md (with the headline: how much
+    /// faster DETP is than path tracing at equal error, at these points, 10⁴ and 10⁵) and
+    /// plots (SVG, PNG) of error against time and of time against r = Δx/d.
     Compare(CompareFlags),
     /// Render the scene lit by DETP to an EXR image of linear radiance
     /// L = Le + albedo/π·E (W/(m²·sr)), one primary ray per pixel centre (or --spp).
@@ -285,16 +288,19 @@ fn parse_length(text: &str) -> Result<detp::detp::points::Radius, String> {
 #[derive(clap::Args)]
 struct EstimationFlags {
     /// raw | sphere-cache | disc-embree | disc-octree (DETP, all the same solution),
-    /// photon-map (Jensen's k nearest landings, the baseline), or auto (chosen from
-    /// r = Δx/d and the sphere cache's inner-sphere size; printed with the reason).
+    /// photon-map (Jensen's k nearest landings, a peer), landing (the landings within
+    /// --radius of the point, from its front, over πd²: a peer with standard errors), or
+    /// auto (a DETP method chosen from r = Δx/d and the sphere cache's inner-sphere size;
+    /// printed with the reason).
     #[arg(long, default_value = "auto", value_parser = parse_method)]
     method: detp::estimate::MethodChoice,
     /// Photons to trace (ignored with --rays).
     #[arg(long, default_value = "1e5", value_parser = parse_count)]
     photons: u64,
-    /// Disc radius d: metres (0.01), a percentage of the scene's bounding-box diagonal (1%),
-    /// or auto: from the photon density, for about 400·(N/10⁶)^(2/3) crossings per disc,
-    /// so d shrinks as N^(-1/6) and the error keeps falling with more photons.
+    /// Disc radius d (also the landing estimator's): metres (0.01), a percentage of the
+    /// scene's bounding-box diagonal (1%), or auto: from the photon density, for about
+    /// 400·(N/10⁶)^(2/3) crossings per disc, so d shrinks as N^(-1/6) and the error keeps
+    /// falling with more photons.
     #[arg(long, default_value = "auto")]
     radius: detp::detp::points::Radius,
     /// Direct light: shadow-rays (exact for point, spot and directional lights, sampled
@@ -327,9 +333,10 @@ struct EstimationFlags {
     /// diameter (§4.2).
     #[arg(long, default_value = "auto", value_parser = parse_depth)]
     depth: DepthArg,
-    /// photon-map: number of nearest photon landings.
-    #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u64).range(1..))]
-    k: u64,
+    /// photon-map: number of nearest photon landings, or auto: 400·(N/10⁶)^(2/3) for N
+    /// photons, so the photon map's noise (1/√k) keeps falling with more photons.
+    #[arg(long, default_value = "auto")]
+    k: detp::estimate::Neighbours,
     /// Reuse the rays of `detp trace` instead of tracing (must come from the same scene).
     #[arg(long, value_name = "FILE")]
     rays: Option<PathBuf>,
@@ -351,7 +358,7 @@ impl EstimationFlags {
             max_bounces: self.max_bounces,
             q: self.q,
             octree_depth: self.depth.0,
-            k: self.k as usize,
+            k: self.k,
             rays: self.rays,
             memory_limit,
             target_error: self.target_error,
@@ -440,29 +447,51 @@ struct CompareFlags {
     /// reference is path traced at the points and written to OUT_DIR/reference.csv.
     #[arg(long, value_name = "FILE.csv")]
     reference: Option<PathBuf>,
-    /// Paths per point for the reference, when it is computed.
-    #[arg(long, default_value = "1024", value_parser = parse_count)]
-    spp: u64,
-    /// Methods (comma-separated): raw, sphere-cache, disc-embree, disc-octree, photon-map.
+    /// Paths per point for the reference, when it is computed (its noise should stay well
+    /// below the errors compared: see the reference-noise column).
+    #[arg(long, value_name = "N", default_value = "16384", value_parser = parse_count)]
+    reference_spp: u64,
+    /// Estimators (comma-separated): auto (the DETP method --method auto picks), raw,
+    /// sphere-cache, disc-embree, disc-octree (DETP), photon-map, landing (peers). All run
+    /// through the same pipeline on the same photons, with the same direct light by shadow
+    /// rays, computed once and timed into each one's seconds.
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "sphere-cache,disc-embree,disc-octree,photon-map"
+        default_value = "auto,photon-map,landing",
+        value_parser = parse_method
     )]
-    methods: Vec<detp::detp::Method>,
+    methods: Vec<detp::estimate::MethodChoice>,
     /// Photon counts (comma-separated).
-    #[arg(long, value_delimiter = ',', default_value = "1e4,1e5,1e6", value_parser = parse_count)]
+    #[arg(long, value_delimiter = ',', default_value = "1e5,1e6", value_parser = parse_count)]
     photons: Vec<u64>,
-    /// Disc radii (comma-separated): metres, % of the diagonal, or auto.
-    #[arg(long, value_delimiter = ',', default_value = "0.5%,1%,2%,4%")]
+    /// Radii for DETP's discs and the landing estimator (comma-separated): metres, % of
+    /// the diagonal, or auto (from the photon density, as in `detp irradiance`).
+    #[arg(long, value_delimiter = ',', default_value = "auto,1%")]
     radius: Vec<detp::detp::points::Radius>,
     /// Sphere-cache ratios Q to try (comma-separated; the paper finds 0.6–0.7 best).
     #[arg(long, value_delimiter = ',', default_value = "0.65", value_parser = parse_q)]
     q: Vec<f32>,
-    /// photon-map: nearest landings.
-    #[arg(long, default_value_t = 50)]
-    k: usize,
-    /// Random seed (photons, samples, reference).
+    /// photon-map: nearest landings to try (comma-separated): counts, or auto
+    /// (400·(N/10⁶)^(2/3) for N photons).
+    #[arg(long, value_delimiter = ',', default_value = "auto,50")]
+    k: Vec<detp::estimate::Neighbours>,
+    /// Per-point path tracing, the user's alternative (`detp reference`): paths per point
+    /// to time (comma-separated), each run with its own seed and its error measured
+    /// against the reference; 0 alone skips it.
+    #[arg(long, value_name = "N,…", value_delimiter = ',', default_value = "64,256,1024,4096", value_parser = parse_count)]
+    spp: Vec<u64>,
+    /// The headline's timing run, for its 10⁴- and 10⁵-point figures: each headline DETP
+    /// row (the least error, and the cheapest at --at-error) is timed again at the sweep's
+    /// points and at this many points sampled over the surfaces, and path tracing (256
+    /// paths per point) at those, back to back (0: skip).
+    #[arg(long, value_name = "N", default_value = "1e4", value_parser = parse_count)]
+    timing_points: u64,
+    /// A second headline at this error (2% or 0.02): the DETP configuration reaching it
+    /// with the fewest photons, then the smallest radius, against path tracing.
+    #[arg(long, value_name = "ERROR", default_value = "2%", value_parser = parse_fraction)]
+    at_error: f64,
+    /// Random seed (photons, samples, reference, path tracing).
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Where to write the results.
@@ -663,15 +692,24 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
             },
             scene: f.scene,
             reference: f.reference,
-            spp: f.spp.clamp(1, u64::from(u32::MAX)) as u32,
+            reference_spp: f.reference_spp.clamp(1, u64::from(u32::MAX)) as u32,
             settings: detp::report::compare::CompareSettings {
                 methods: f.methods,
                 photons: f.photons,
                 radii: f.radius,
                 q_values: f.q,
-                k: f.k.max(1),
+                k_values: f.k,
+                spp: f
+                    .spp
+                    .into_iter()
+                    .filter(|&n| n > 0)
+                    .map(|n| n.min(u64::from(u32::MAX)) as u32)
+                    .collect(),
+                timing_points: f.timing_points as usize,
+                at_error: Some(f.at_error),
                 seed: f.seed,
                 max_bounces: 100,
+                memory_limit,
             },
             out_dir: f.out_dir,
             allow_external_files: f.load.allow_external_files,

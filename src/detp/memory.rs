@@ -68,8 +68,9 @@ pub fn index_bytes(plan: &IndexPlan, scene: &Scene) -> f64 {
             let per_disc = (2.0 * f64::from(plan.radius) / voxel + 1.0).powi(2);
             n * per_disc * 6.0
         }
-        // kiddo's k-d tree: a point and an index per landing, twice over.
-        Method::PhotonMap => plan.segments * 32.0,
+        // kiddo's k-d tree: a point and an index per landing, twice over (the photon map's
+        // over all segments, the landing estimator's over one batch's).
+        Method::PhotonMap | Method::Landing => plan.segments * 32.0,
     }
 }
 

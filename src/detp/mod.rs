@@ -8,7 +8,9 @@
 //! increasing segment order whatever the method or thread count, so they agree bit for
 //! bit. Each disc's support is the whole disc (the paper's) or the disc clipped by the
 //! geometry around it (`clip`); the support test runs after the kernel in every method.
-//! `photon_map` is Jensen's classical estimator, the baseline DETP is compared with.
+//! Two peers DETP is compared with, not DETP methods, share `landing`'s k-d tree of photon
+//! landings: `photon_map` (Jensen's k nearest landings) and `landing` (the landings within
+//! a fixed distance).
 //!
 //! This layer uses `photon` (segments), `embree` (the disc BVH) and `geom`; it writes no
 //! files and prints nothing.
@@ -16,6 +18,7 @@
 pub mod batches;
 pub mod clip;
 pub mod disc_index;
+pub mod landing;
 pub mod memory;
 pub mod morton;
 pub mod octree;
@@ -42,15 +45,17 @@ pub enum Method {
     DiscEmbree,
     DiscOctree,
     PhotonMap,
+    Landing,
 }
 
 impl Method {
-    pub const ALL: [Method; 5] = [
+    pub const ALL: [Method; 6] = [
         Method::Raw,
         Method::SphereCache,
         Method::DiscEmbree,
         Method::DiscOctree,
         Method::PhotonMap,
+        Method::Landing,
     ];
 
     pub fn name(self) -> &'static str {
@@ -60,12 +65,14 @@ impl Method {
             Method::DiscEmbree => "disc-embree",
             Method::DiscOctree => "disc-octree",
             Method::PhotonMap => "photon-map",
+            Method::Landing => "landing",
         }
     }
 
-    /// Whether the method is a DETP method (finds disc crossings) rather than the baseline.
+    /// Whether the method is a DETP method (finds disc crossings) rather than a peer
+    /// counting landings.
     pub fn is_detp(self) -> bool {
-        self != Method::PhotonMap
+        !matches!(self, Method::PhotonMap | Method::Landing)
     }
 }
 
@@ -203,10 +210,10 @@ impl<'a> BuiltMethod<'a> {
             Method::DiscOctree => {
                 MethodIndex::DiscOctree(discs, octree::Octree::build(discs, settings.octree_depth))
             }
-            Method::PhotonMap => {
-                return Err(EmbreeError::Input(
-                    "photon-map is not a DETP method; use photon_map::PhotonMap".into(),
-                ))
+            Method::PhotonMap | Method::Landing => {
+                return Err(EmbreeError::Input(format!(
+                    "{method} is not a DETP method; use landing::LandingTree"
+                )))
             }
         };
         Ok(BuiltMethod { index, support })

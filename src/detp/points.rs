@@ -208,8 +208,10 @@ pub enum Radius {
     Absolute(f32),
     /// Fraction of the diagonal (`1%` is 0.01).
     Relative(f32),
-    /// Half the mean distance between neighbouring points: the paper's best trade-off
-    /// between bias and variance (§2.1).
+    /// Chosen from the data: by the estimation pipeline from the photon density
+    /// (`estimate::auto_radius`); by [`Radius::resolve`] (the benchmarks, which have no
+    /// photon pilot) as half the mean distance between neighbouring points, the paper's
+    /// trade-off between bias and variance (§2.1).
     Auto,
 }
 
@@ -253,7 +255,7 @@ impl fmt::Display for Radius {
         match self {
             Radius::Absolute(r) => write!(f, "{r} m"),
             Radius::Relative(x) => write!(f, "{}% of the diagonal", x * 100.0),
-            Radius::Auto => f.write_str("auto: half the mean point spacing"),
+            Radius::Auto => f.write_str("auto"),
         }
     }
 }

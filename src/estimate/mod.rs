@@ -10,6 +10,10 @@
 //!        ─► E = E_direct + mean of the batches, se from both
 //! ```
 //!
+//! The two peers run in the same pipeline, on the same photons and direct light: the
+//! landing estimator batch by batch like DETP (its sums add up over photons), the photon
+//! map over all batches at once (its k nearest neighbours do not).
+//!
 //! With direct light by shadow rays (the default), DETP sums only segments of bounce
 //! depth ≥ 1: depth-0 segments are traced (their landing starts the path) but neither
 //! stored nor streamed. Progress goes to a callback; nothing is printed, no file is
@@ -34,6 +38,7 @@ pub mod direct;
 
 use crate::detp::batches::{self, BatchSums, BATCHES};
 use crate::detp::clip::DiscSupport;
+use crate::detp::landing::LandingTree;
 use crate::detp::memory::{self, IndexPlan};
 use crate::detp::photon_map::PhotonMap;
 use crate::detp::points::{Points, Radius};
@@ -44,7 +49,7 @@ use crate::photon::{
     BYTES_PER_SEGMENT,
 };
 use crate::scene::Scene;
-use direct::{direct_irradiance, DirectSamples};
+use direct::{direct_irradiance, DirectLight, DirectSamples};
 use glam::DVec3;
 use serde_json::json;
 use std::fmt;
@@ -56,6 +61,38 @@ use std::time::Instant;
 pub enum MethodChoice {
     Auto,
     Fixed(Method),
+}
+
+/// The photon map's k: nearest landings per point.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Neighbours {
+    /// Growing with the photons as N^(2/3): [`auto_k`].
+    Auto,
+    Fixed(usize),
+}
+
+impl fmt::Display for Neighbours {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Neighbours::Auto => f.write_str("auto"),
+            Neighbours::Fixed(k) => write!(f, "{k}"),
+        }
+    }
+}
+
+impl std::str::FromStr for Neighbours {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Neighbours, String> {
+        if text.trim() == "auto" {
+            return Ok(Neighbours::Auto);
+        }
+        match text.trim().parse::<f64>() {
+            Ok(k) if (1.0..=1e9).contains(&k) && k.fract() == 0.0 => Ok(Neighbours::Fixed(k as usize)),
+            _ => Err(format!(
+                "'{text}' is not a neighbour count: give a whole number from 1 (1e3 style allowed), or auto"
+            )),
+        }
+    }
 }
 
 /// Where direct light comes from.
@@ -89,7 +126,7 @@ pub struct Options {
     /// Octree depth; None: voxels down to the disc diameter.
     pub octree_depth: Option<u32>,
     /// Photon-map nearest landings.
-    pub k: usize,
+    pub k: Neighbours,
     /// A ray file to use instead of tracing.
     pub rays: Option<PathBuf>,
     /// Refuse structures estimated above this many bytes.
@@ -113,7 +150,7 @@ impl Default for Options {
             max_bounces: 100,
             q: 0.65,
             octree_depth: None,
-            k: 50,
+            k: Neighbours::Auto,
             rays: None,
             memory_limit: memory::default_limit_bytes(),
             target_error: None,
@@ -227,6 +264,11 @@ pub fn check_memory(what: &str, bytes: f64, limit: u64, advice: &str) -> Result<
 /// fall together as N^(-1/3) — the error keeps falling with photons, without a floor.
 /// Chosen by measurement (README, "Parameters that follow the error").
 pub const AUTO_CROSSINGS_AT_1E6: f64 = 400.0;
+/// The photon map's k for 10⁶ photons under `--k auto`; it grows as N^(2/3), like the
+/// crossings per disc of `--radius auto`, so that r_k shrinks as N^(-1/6) and the photon
+/// map's noise (1/√k) and bias (∝ r_k²) fall together instead of the noise staying at
+/// 1/√k. Chosen by measurement (README, "Speed against error").
+pub const AUTO_K_AT_1E6: f64 = 400.0;
 /// `--radius auto` never exceeds this share of the scene's diagonal.
 pub const AUTO_MAX_RADIUS_SHARE: f32 = 0.05;
 /// Photons of the run traced first to measure the landing density.
@@ -271,6 +313,14 @@ pub fn auto_radius(scene: &Scene, photons: u64, landings_per_photon: f64) -> Aut
     }
 }
 
+/// The photon map's k under `--k auto` for a run of `photons` photons:
+/// `AUTO_K_AT_1E6 · (N/10⁶)^(2/3)`, at least 1.
+pub fn auto_k(photons: u64) -> usize {
+    (AUTO_K_AT_1E6 * (photons as f64 / 1e6).powf(2.0 / 3.0))
+        .round()
+        .max(1.0) as usize
+}
+
 /// Segments and landings DETP will count, per photon: measured on a pilot of the run's
 /// own photons (or on the ray file).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -306,6 +356,35 @@ pub fn estimate(
     options: &Options,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Estimate, EstimateError> {
+    estimate_with_direct(scene, bvh, points, options, None, progress)
+}
+
+/// [`estimate`], with the direct light at `points` already computed by
+/// [`direct_irradiance`] when `direct` is given (for `--direct shadow-rays` only): what
+/// `detp compare` does to give every estimator the same direct light, computed once.
+pub fn estimate_with_direct(
+    scene: &Scene,
+    bvh: &TriangleScene,
+    points: &Points,
+    options: &Options,
+    direct: Option<&DirectLight>,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Estimate, EstimateError> {
+    match (direct, options.direct) {
+        (Some(_), DirectMode::Detp) => {
+            return Err(EstimateError::Internal(
+                "a precomputed direct light was given to a run whose DETP counts all light".into(),
+            ))
+        }
+        (Some(d), DirectMode::ShadowRays) if d.irradiance.len() != points.len() => {
+            return Err(EstimateError::Internal(format!(
+                "the precomputed direct light has {} points, the run {}",
+                d.irradiance.len(),
+                points.len()
+            )))
+        }
+        _ => {}
+    }
     let mut phases = PhaseClock::start();
     let mut notes = Vec::new();
     let mut stats = serde_json::Map::new();
@@ -396,66 +475,72 @@ pub fn estimate(
 
     let discs = points.discs(radius);
     let spacing = points.mean_spacing();
+    let auto_choice = select::choose(
+        spacing,
+        radius,
+        segments,
+        scene.bounding_radius(),
+        options.q,
+    );
+    stats.insert("method_auto".into(), json!(auto_choice.method.name()));
     let method = match options.method {
         MethodChoice::Fixed(m) => m,
         MethodChoice::Auto => {
-            let choice = select::choose(
-                spacing,
-                radius,
-                segments,
-                scene.bounding_radius(),
-                options.q,
-            );
             notes.push(format!(
                 "method auto: {} ({})",
-                choice.method, choice.reason
+                auto_choice.method, auto_choice.reason
             ));
-            choice.method
+            auto_choice.method
         }
     };
     let stream = method == Method::DiscEmbree && file_rays.is_none();
     let threads = rayon::current_num_threads();
+    // Batches are traced one at a time (the photon map keeps them all).
+    let held = if method == Method::PhotonMap {
+        segments
+    } else {
+        segments / BATCHES as f64
+    };
+    let ray_bytes = if stream || file_rays.is_some() {
+        0.0
+    } else {
+        held * BYTES_PER_SEGMENT as f64
+    };
     if !stream && file_rays.is_none() {
-        // Batches are traced one at a time (the photon map keeps them all).
-        let held = if method == Method::PhotonMap {
-            segments
-        } else {
-            segments / BATCHES as f64
-        };
         check_memory(
             &format!("storing the rays of {photons} photons"),
-            held * BYTES_PER_SEGMENT as f64,
+            ray_bytes,
             options.memory_limit,
             "lower --photons, or use --method disc-embree, which streams rays instead of storing them",
         )?;
     }
     let index_advice = match method {
         Method::DiscOctree => "lower --depth or --radius, or use --method disc-embree",
-        Method::SphereCache | Method::PhotonMap => "lower --photons",
+        Method::SphereCache | Method::PhotonMap | Method::Landing => "lower --photons",
         _ => "use fewer points (--samples, --points)",
     };
+    let index_bytes = memory::index_bytes(
+        &IndexPlan {
+            method,
+            points: discs.len(),
+            segments: held,
+            radius,
+            octree_depth: options.octree_depth,
+            q: options.q,
+            threads,
+        },
+        scene,
+    );
     check_memory(
         &format!("the {} index over {} points", method, discs.len()),
-        memory::index_bytes(
-            &IndexPlan {
-                method,
-                points: discs.len(),
-                segments: segments
-                    / if method == Method::PhotonMap {
-                        1.0
-                    } else {
-                        BATCHES as f64
-                    },
-                radius,
-                octree_depth: options.octree_depth,
-                q: options.q,
-                threads,
-            },
-            scene,
-        ),
+        index_bytes,
         options.memory_limit,
         index_advice,
     )?;
+    stats.insert(
+        "planned_memory_bytes".into(),
+        json!({"rays": ray_bytes, "index": index_bytes}),
+    );
 
     let support = if options.clip_sectors > 0 && method.is_detp() {
         progress(Progress::Begin {
@@ -478,6 +563,7 @@ pub fn estimate(
     phases.lap("clip_seconds");
 
     let direct = match options.direct {
+        DirectMode::ShadowRays if direct.is_some() => direct.cloned(),
         DirectMode::ShadowRays => {
             progress(Progress::Begin {
                 phase: "direct light",
@@ -559,10 +645,20 @@ pub fn estimate(
         stored_segments = all.len() as u64;
         let map = PhotonMap::build(&all);
         phases.lap("index_build_seconds");
-        let e = map.irradiance(&all, &points.positions, &points.normals, options.k);
+        let k = match options.k {
+            Neighbours::Fixed(k) => k,
+            Neighbours::Auto => {
+                let k = auto_k(photons);
+                notes.push(format!(
+                    "k auto: {k} nearest landings, {AUTO_K_AT_1E6}·(N/10⁶)^(2/3) for N = {photons} photons"
+                ));
+                k
+            }
+        };
+        let e = map.irradiance(&all, &points.positions, &points.normals, k);
         phases.lap("query_seconds");
         stats.insert("landings".into(), json!(map.landings()));
-        stats.insert("k".into(), json!(options.k));
+        stats.insert("k".into(), json!(k));
         // k nearest neighbours do not add up over batches: no standard error of their own.
         let mut e = e;
         let mut se = vec![DVec3::ZERO; e.len()];
@@ -595,13 +691,21 @@ pub fn estimate(
         stats.insert("streamed".into(), json!(true));
         combine(&sums)
     } else {
-        let method_settings = MethodSettings {
-            q: options.q,
-            octree_depth: options.octree_depth,
-            scene_radius: scene.bounding_radius(),
+        // Stored rays, batch by batch: a DETP index built once over the discs, or (the
+        // landing estimator) each batch's landings in a k-d tree.
+        let built = if method == Method::Landing {
+            None
+        } else {
+            let method_settings = MethodSettings {
+                q: options.q,
+                octree_depth: options.octree_depth,
+                scene_radius: scene.bounding_radius(),
+            };
+            Some(
+                BuiltMethod::build(method, &discs, &support, &method_settings, bvh.device())
+                    .map_err(|e| EstimateError::Internal(e.to_string()))?,
+            )
         };
-        let built = BuiltMethod::build(method, &discs, &support, &method_settings, bvh.device())
-            .map_err(|e| EstimateError::Internal(e.to_string()))?;
         phases.lap("index_build_seconds");
         let mut report = None;
         for b in 0..BATCHES {
@@ -611,18 +715,35 @@ pub fn estimate(
             }
             traced.add(&t);
             stored_segments += rays.len() as u64;
-            let (c, r) = built.query(&rays, false);
-            tests += c.tests;
-            crossing_count += c.crossings;
-            sums.push(c.power);
-            report = Some(r);
+            let power = match &built {
+                Some(built) => {
+                    let (c, r) = built.query(&rays, false);
+                    tests += c.tests;
+                    crossing_count += c.crossings;
+                    report = Some(r);
+                    c.power
+                }
+                None => {
+                    let (power, counted) = LandingTree::build(&rays).power_within(
+                        &rays,
+                        &points.positions,
+                        &points.normals,
+                        radius,
+                    );
+                    crossing_count += counted;
+                    power
+                }
+            };
+            sums.push(power);
             if enough(&sums) {
                 break;
             }
         }
         progress(Progress::End);
         phases.lap("trace_and_query_seconds");
-        stats.insert("index".into(), index_json(report));
+        if built.is_some() {
+            stats.insert("index".into(), index_json(report));
+        }
         combine(&sums)
     };
     if points.is_empty() {
@@ -647,6 +768,11 @@ pub fn estimate(
     if method.is_detp() {
         stats.insert("ray_disc_tests".into(), json!(tests));
         stats.insert("crossings".into(), json!(crossing_count));
+    }
+    if method == Method::Landing {
+        stats.insert("landings_within_radius".into(), json!(crossing_count));
+    }
+    if method != Method::PhotonMap {
         stats.insert("batches".into(), json!(sums.done()));
         stats.insert(
             "photons_used".into(),

@@ -1,5 +1,6 @@
 //! Plots of the compare sweep, as SVG and PNG (`plotters`): error against time on log–log
-//! axes with one curve per method, and time against r = Δx/d (the paper's Figure 6).
+//! axes with one curve per estimator (path tracing's over its paths per point), and time
+//! against r = Δx/d (the paper's Figure 6).
 //! Text uses DejaVu Sans from the system (Debian: fonts-dejavu-core), registered once.
 
 use plotters::prelude::*;
@@ -30,23 +31,31 @@ fn font() -> Result<(), String> {
 /// One sweep configuration, as the plots need it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlotRow {
+    /// The curve the row belongs to.
     pub method: String,
-    /// A DETP method (plotted against r), not the photon map.
+    /// A DETP method (plotted against r), not a peer.
     pub detp: bool,
-    pub photons: u64,
+    /// Photons, or paths per point for path tracing: each curve joins the least-error
+    /// configuration at each budget.
+    pub budget: u64,
     pub seconds: f64,
-    pub relative_rmse: f64,
+    /// Weighted relative RMSE against the reference.
+    pub error: f64,
     pub reference_noise: f64,
     pub r: f64,
 }
 
-const COLOURS: [RGBColor; 6] = [
+const COLOURS: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
     RGBColor(214, 39, 40),
     RGBColor(148, 103, 189),
     RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+    RGBColor(188, 189, 34),
+    RGBColor(127, 127, 127),
 ];
 
 type PlotError = Box<dyn std::error::Error>;
@@ -73,7 +82,7 @@ where
     let x = log_range(rows.iter().map(|r| r.seconds));
     let y = log_range(
         rows.iter()
-            .map(|r| r.relative_rmse)
+            .map(|r| r.error)
             .chain(rows.iter().map(|r| r.reference_noise)),
     );
     let mut chart = ChartBuilder::on(&root)
@@ -84,8 +93,8 @@ where
         .build_cartesian_2d(x.clone().log_scale(), y.log_scale())?;
     chart
         .configure_mesh()
-        .x_desc("wall time (s), tracing included")
-        .y_desc("relative RMSE against the reference")
+        .x_desc("wall time (s), tracing and direct light included")
+        .y_desc("weighted relative RMSE against the reference")
         .x_label_formatter(&|v| format!("{v:.3}"))
         .y_label_formatter(&|v| format!("{v:.3}"))
         .draw()?;
@@ -95,15 +104,13 @@ where
     for (i, method) in methods.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
         let mine: Vec<&PlotRow> = rows.iter().filter(|r| r.method == *method).collect();
-        // The curve: at each photon count, the configuration (radius) with the least error;
+        // The curve: at each budget, the configuration (radius, k) with the least error;
         // every other configuration is a smaller marker.
         let mut best: std::collections::BTreeMap<u64, (f64, f64)> = Default::default();
         for r in &mine {
-            let entry = best
-                .entry(r.photons)
-                .or_insert((r.seconds, r.relative_rmse));
-            if r.relative_rmse < entry.1 {
-                *entry = (r.seconds, r.relative_rmse);
+            let entry = best.entry(r.budget).or_insert((r.seconds, r.error));
+            if r.error < entry.1 {
+                *entry = (r.seconds, r.error);
             }
         }
         let curve: Vec<(f64, f64)> = best.values().copied().collect();
@@ -116,7 +123,7 @@ where
         chart.draw_series(curve.iter().map(|p| Circle::new(*p, 5, colour.filled())))?;
         chart.draw_series(
             mine.iter()
-                .map(|r| Circle::new((r.seconds, r.relative_rmse), 3, colour.stroke_width(1))),
+                .map(|r| Circle::new((r.seconds, r.error), 3, colour.stroke_width(1))),
         )?;
     }
     // The reference's own noise: errors below this line are not resolved by it.
@@ -150,11 +157,13 @@ where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE)?;
-    let most = rows.iter().map(|r| r.photons).max().unwrap_or(0);
-    let rows: Vec<&PlotRow> = rows
+    let most = rows
         .iter()
-        .filter(|r| r.photons == most && r.detp)
-        .collect();
+        .filter(|r| r.detp)
+        .map(|r| r.budget)
+        .max()
+        .unwrap_or(0);
+    let rows: Vec<&PlotRow> = rows.iter().filter(|r| r.budget == most && r.detp).collect();
     let x = log_range(rows.iter().map(|r| r.r));
     let y = log_range(rows.iter().map(|r| r.seconds));
     let mut chart = ChartBuilder::on(&root)
