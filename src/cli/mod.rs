@@ -304,7 +304,7 @@ struct EstimationFlags {
     photons: u64,
     /// Disc radius d (also the landing estimator's): metres (0.01), a percentage of the
     /// scene's bounding-box diagonal (1%), or auto: from the photon density, for about
-    /// 400·(N/10⁶)^(2/3) crossings per disc, so d shrinks as N^(-1/6) and the error keeps
+    /// 800·(N/10⁶)^(2/3) crossings per disc, so d shrinks as N^(-1/6) and the error keeps
     /// falling with more photons.
     #[arg(long, default_value = "auto")]
     radius: detp::detp::points::Radius,
