@@ -1,7 +1,7 @@
 //! Direct light by shadow rays, DETP for the bounced light, and discs clipped by the
 //! geometry around them, each against an independent truth: closed-form irradiance from
-//! point, spot, directional and rectangular lights, the area of a disc cut by a wall, a
-//! point sealed under a box, and a point by a concave corner.
+//! point, spot, directional and rectangular lights, the area of a disc cut by a wall and
+//! by a convex edge, a point sealed under a box, and a point by a concave corner.
 
 mod common;
 
@@ -402,6 +402,41 @@ fn a_clipped_disc_has_the_area_of_the_disc_cut_by_the_wall() {
         assert!(
             (got - want).abs() < 2e-3 * PI * d * d,
             "wall at {w}: area {got}, circle minus segment {want}"
+        );
+    }
+}
+
+#[test]
+fn a_clipped_disc_ends_at_a_convex_edge() {
+    // A box top (y = 0.5, x ≤ 0.3) high over the floor: a disc near its rim reaches out over
+    // the edge into air, and its support is the circle minus the segment beyond the edge.
+    let dir = tempfile::tempdir().unwrap();
+    let mut meshes = vec![square("floor", 0.0, 4.0, 0, 1.0)];
+    meshes.extend(outward_box(
+        Vec3::new(-0.3, 0.0, -0.3),
+        Vec3::new(0.3, 0.5, 0.3),
+        0,
+    ));
+    let doc = GltfDocument {
+        meshes,
+        materials: vec![material("grey", 0.5)],
+        lights: vec![point_light(Vec3::new(0.0, 2.0, 0.0), 1.0)],
+        ..GltfDocument::default()
+    };
+    let path = write(dir.path(), "box-top.glb", &doc);
+    let scene = load_scene(&path);
+    let bvh = bvh(&scene);
+    let d = 0.04f32;
+    for w in [0.005f32, 0.015, 0.03, 0.05] {
+        let pts = points_at(&scene, &[(Vec3::new(0.3 - w, 0.5, 0.0), Vec3::Y)]);
+        let support = DiscSupport::clipped(&pts.discs(d), &scene, &bvh, 2048, &|_| {});
+        let (d, w) = (f64::from(d), f64::from(w.min(d)));
+        let cut = d * d * (w / d).acos() - w * (d * d - w * w).sqrt();
+        let want = PI * d * d - cut;
+        let got = support.areas()[0];
+        assert!(
+            (got - want).abs() < 0.01 * PI * d * d,
+            "edge at {w}: area {got}, circle minus segment {want}"
         );
     }
 }

@@ -12,8 +12,11 @@
 //! the raised one finds a roof low over the point (a lamp a few millimetres below the
 //! ceiling, a cabinet's side over the wall beside it) and, at 45°, cuts the sector at the
 //! roof's height: under a roof the irradiance changes on that scale, not on d's (45° did
-//! best of 30°, 45° and 60° in the room, README "Accurate irradiance"). A crossing at
-//! distance ρ from the
+//! best of 30°, 45° and 60° in the room, README "Accurate irradiance"). Then rays straight
+//! down from the lifted plane, at quarter steps out to that distance and bisected where
+//! they stop finding it, check that the point's own surface is still under the sector:
+//! beyond a convex edge (a cabinet's top seen from near its rim) the plane is air, lit
+//! unlike the surface, and the sector ends at the edge. A crossing at distance ρ from the
 //! centre in sector k counts only when ρ ≤ free_k, and the estimate divides by the clipped
 //! area A = Σₖ free_k²·π/K instead of πd², so a locally uniform irradiance is still
 //! estimated without bias.
@@ -82,7 +85,7 @@ impl DiscSupport {
         }
         let k = sectors as usize;
         let extent = scene.extent();
-        let per_disc: Vec<Vec<f32>> = discs
+        let per_disc: Vec<(Vec<f32>, u64)> = discs
             .par_iter()
             .map(|disc| {
                 let frame = orthonormal_basis(disc.normal);
@@ -90,6 +93,7 @@ impl DiscSupport {
                 let (sin_raise, cos_raise) = RAISE_DEGREES.to_radians().sin_cos();
                 let mut free = Vec::with_capacity(k);
                 let mut backs = 0;
+                let mut rays = 2 * k as u64;
                 for s in 0..k {
                     let angle = -PI + (s as f32 + 0.5) * (2.0 * PI / sectors as f32);
                     let along = (angle.cos() * frame.0 + angle.sin() * frame.1).normalize();
@@ -108,13 +112,14 @@ impl DiscSupport {
                     if let Some(hit) = bvh.intersect(origin, raised, 0.0, reach / cos_raise) {
                         reach = reach.min(hit.t * cos_raise);
                     }
+                    reach = surface_extent(bvh, origin, disc, along, reach, &mut rays);
                     free.push(reach * reach);
                 }
                 if backs == k {
                     free.fill(0.0);
                 }
                 progress(1);
-                free
+                (free, rays)
             })
             .collect();
         let mut support = DiscSupport {
@@ -122,9 +127,10 @@ impl DiscSupport {
             free_squared: Vec::with_capacity(discs.len() * k),
             inner_squared: Vec::with_capacity(discs.len()),
             areas: Vec::with_capacity(discs.len()),
-            rays_cast: (2 * discs.len() * k) as u64,
+            rays_cast: 0,
         };
-        for free in per_disc {
+        for (free, rays) in per_disc {
+            support.rays_cast += rays;
             // Σ free²·π/K, summed in sector order in f64.
             let area = free.iter().map(|&f| f64::from(f)).sum::<f64>() * std::f64::consts::PI
                 / f64::from(sectors);
@@ -186,6 +192,56 @@ impl DiscSupport {
         let sector = (((angle + PI) * (k as f32 / (2.0 * PI))) as usize).min(k - 1);
         r2 <= self.free_squared[index * k + sector]
     }
+}
+
+/// Probes of the surface under a sector, at equal steps out to its reach.
+const SURFACE_PROBES: u32 = 4;
+/// Bisections between the last probe that found the surface and the first that did not.
+const SURFACE_BISECTIONS: u32 = 3;
+/// How far below the tangent plane, per unit of distance along it, the surface may fall
+/// away and still count as under the disc (a slope of 14°: curved surfaces stay whole).
+const SURFACE_DROP: f32 = 0.25;
+
+/// How far along `along`, up to `reach`, the disc's own surface lies under the sector:
+/// rays straight down (−n) from the lifted plane look for it; where none finds it within
+/// the lift plus [`SURFACE_DROP`] of the distance, the surface has ended — a convex edge,
+/// a hole — and the plane beyond it is air, whose light is not this surface's. Counts the
+/// rays cast into `rays`.
+fn surface_extent(
+    bvh: &TriangleScene,
+    origin: Vec3,
+    disc: &Disc,
+    along: Vec3,
+    reach: f32,
+    rays: &mut u64,
+) -> f32 {
+    let lift = (origin - disc.centre).length();
+    let found = |at: f32, rays: &mut u64| {
+        *rays += 1;
+        bvh.occluded(
+            origin + along * at,
+            -disc.normal,
+            0.0,
+            2.0 * lift + SURFACE_DROP * at,
+        )
+    };
+    let step = reach / SURFACE_PROBES as f32;
+    for probe in 1..=SURFACE_PROBES {
+        let at = step * probe as f32;
+        if !found(at, rays) {
+            let (mut inside, mut outside) = (at - step, at);
+            for _ in 0..SURFACE_BISECTIONS {
+                let middle = 0.5 * (inside + outside);
+                if found(middle, rays) {
+                    inside = middle;
+                } else {
+                    outside = middle;
+                }
+            }
+            return inside;
+        }
+    }
+    reach
 }
 
 /// πd² in f64.
