@@ -7,7 +7,7 @@ mod common;
 
 use common::*;
 use detp::detp::clip::DiscSupport;
-use detp::detp::points::{Points, Radius};
+use detp::detp::points::Radius;
 use detp::estimate::direct::{direct_irradiance, DirectSamples};
 use detp::estimate::{estimate, DirectMode, MethodChoice, Options};
 use detp::output::gltf_writer::{GltfDocument, LightData, MaterialData, MeshData, PunctualLight};
@@ -93,18 +93,6 @@ fn outward_box(min: Vec3, max: Vec3, material: usize) -> Vec<MeshData> {
             material,
         ),
     ]
-}
-
-/// Points at world positions with normals, in `scene`'s frame.
-fn points_at(scene: &Scene, at: &[(Vec3, Vec3)]) -> Points {
-    Points {
-        positions: at
-            .iter()
-            .map(|(p, _)| (p.as_dvec3() - scene.origin).as_vec3())
-            .collect(),
-        normals: at.iter().map(|(_, n)| n.normalize()).collect(),
-        world: at.iter().map(|(p, _)| p.as_dvec3()).collect(),
-    }
 }
 
 fn luminance(e: DVec3) -> f64 {

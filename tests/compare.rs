@@ -7,25 +7,12 @@
 mod common;
 
 use common::*;
-use detp::detp::points::{Points, Radius};
+use detp::detp::points::Radius;
 use detp::detp::Method;
 use detp::estimate::{auto_k, estimate, DirectMode, MethodChoice, Options};
 use detp::reference::{irradiance as path_traced, ReferenceSettings};
-use detp::scene::Scene;
 use glam::Vec3;
 use std::f64::consts::PI;
-
-/// Points at world positions with normals, in `scene`'s frame.
-fn points_at(scene: &Scene, at: &[(Vec3, Vec3)]) -> Points {
-    Points {
-        positions: at
-            .iter()
-            .map(|(p, _)| (p.as_dvec3() - scene.origin).as_vec3())
-            .collect(),
-        normals: at.iter().map(|(_, n)| n.normalize()).collect(),
-        world: at.iter().map(|(p, _)| p.as_dvec3()).collect(),
-    }
-}
 
 /// The CSV's rows as maps from column name to text.
 fn csv_rows(text: &str) -> Vec<std::collections::HashMap<String, String>> {

@@ -144,3 +144,15 @@ pub fn closed_cube(material: usize) -> Vec<MeshData> {
         .map(|(c, u, v)| inward_face(c, u, v, material))
         .collect()
 }
+
+/// Points at world positions with normals, in `scene`'s frame.
+pub fn points_at(scene: &Scene, at: &[(Vec3, Vec3)]) -> detp::detp::points::Points {
+    detp::detp::points::Points {
+        positions: at
+            .iter()
+            .map(|(p, _)| (p.as_dvec3() - scene.origin).as_vec3())
+            .collect(),
+        normals: at.iter().map(|(_, n)| n.normalize()).collect(),
+        world: at.iter().map(|(p, _)| p.as_dvec3()).collect(),
+    }
+}
