@@ -34,16 +34,11 @@ fn disc_average(i: f64, h: f64, s: f64, d: f64) -> f64 {
 fn black_plane_under_a_point_light() {
     let (intensity, height, d) = (1.0f64, 1.0f64, 0.05f32);
     let dir = tempfile::tempdir().unwrap();
-    let doc = GltfDocument {
-        meshes: vec![square("floor", 0.0, 20.0, 0, 1.0)],
-        materials: vec![material("black", 0.0)],
-        lights: vec![point_light(
-            Vec3::new(0.0, height as f32, 0.0),
-            intensity as f32,
-        )],
-        ..GltfDocument::default()
-    };
-    let scene = load_scene(&write(dir.path(), "plane.gltf", &doc));
+    let scene = load_scene(&black_plane_scene(
+        dir.path(),
+        height as f32,
+        intensity as f32,
+    ));
     let bvh = bvh(&scene);
     let tracer = Tracer::new(&scene, &bvh);
     let n = 1_000_000u64;

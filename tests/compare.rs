@@ -224,16 +224,11 @@ fn landing_estimate_on_a_black_plane_is_the_disc_averaged_closed_form_within_fou
 {
     let (intensity, height, d) = (1.0f64, 1.0f64, 0.05f32);
     let dir = tempfile::tempdir().unwrap();
-    let doc = detp::output::gltf_writer::GltfDocument {
-        meshes: vec![square("floor", 0.0, 20.0, 0, 1.0)],
-        materials: vec![material("black", 0.0)],
-        lights: vec![point_light(
-            Vec3::new(0.0, height as f32, 0.0),
-            intensity as f32,
-        )],
-        ..Default::default()
-    };
-    let scene = load_scene(&write(dir.path(), "plane.gltf", &doc));
+    let scene = load_scene(&black_plane_scene(
+        dir.path(),
+        height as f32,
+        intensity as f32,
+    ));
     let bvh = bvh(&scene);
     let offsets: Vec<f64> = (0..12).map(|k| 0.17 * k as f64).collect();
     let at: Vec<(Vec3, Vec3)> = offsets

@@ -10,6 +10,33 @@ use detp::scene::LightKind;
 use glam::{DVec3, Vec3};
 use std::f64::consts::PI;
 
+/// The reference at the wall points, facing the board (−x), with pilots up to 16 × `spp`.
+fn wall_reference(
+    scene: &detp::scene::Scene,
+    bvh: &detp::embree::TriangleScene,
+    spp: u32,
+) -> detp::reference::ReferenceResult {
+    let points: Vec<Vec3> = WALL_POINTS
+        .iter()
+        .map(|&(y, z)| (DVec3::new(0.5, y, z) - scene.origin).as_vec3())
+        .collect();
+    let normals = vec![Vec3::NEG_X; points.len()];
+    irradiance(
+        scene,
+        bvh,
+        &points,
+        &normals,
+        &ReferenceSettings {
+            spp,
+            max_spp: 16 * spp,
+            tail_limit: DEFAULT_TAIL_LIMIT,
+            seed: 1,
+            max_depth: 100,
+        },
+        &|_| {},
+    )
+}
+
 #[test]
 fn point_light_over_a_black_plane_is_exact() {
     let dir = tempfile::tempdir().unwrap();
@@ -436,26 +463,8 @@ fn under_cabinet_check(
         };
     }
     let bvh = bvh(&scene);
-    let points: Vec<Vec3> = WALL_POINTS
-        .iter()
-        .map(|&(y, z)| (DVec3::new(0.5, y, z) - scene.origin).as_vec3())
-        .collect();
-    let normals = vec![Vec3::NEG_X; points.len()];
     let spp = 4096;
-    let r = irradiance(
-        &scene,
-        &bvh,
-        &points,
-        &normals,
-        &ReferenceSettings {
-            spp,
-            max_spp: 16 * spp,
-            tail_limit: DEFAULT_TAIL_LIMIT,
-            seed: 1,
-            max_depth: 100,
-        },
-        &|_| {},
-    );
+    let r = wall_reference(&scene, &bvh, spp);
     for (k, &(y, z)) in WALL_POINTS.iter().enumerate() {
         let want = direct(y, z) + converged_one_bounce((y, z), falloff, kinks);
         let (e, se) = (r.irradiance[k].x, r.standard_error[k].x);
@@ -554,26 +563,8 @@ fn an_emissive_lamp_under_a_board_is_reported_heavy_tailed() {
     };
     let scene = load_scene(&write(dir.path(), "lamp.gltf", &doc));
     let bvh = bvh(&scene);
-    let points: Vec<Vec3> = WALL_POINTS
-        .iter()
-        .map(|&(y, z)| (DVec3::new(0.5, y, z) - scene.origin).as_vec3())
-        .collect();
-    let normals = vec![Vec3::NEG_X; points.len()];
     let spp = 1024;
-    let r = irradiance(
-        &scene,
-        &bvh,
-        &points,
-        &normals,
-        &ReferenceSettings {
-            spp,
-            max_spp: 16 * spp,
-            tail_limit: DEFAULT_TAIL_LIMIT,
-            seed: 1,
-            max_depth: 100,
-        },
-        &|_| {},
-    );
+    let r = wall_reference(&scene, &bvh, spp);
     assert!(r.extended(spp) >= 6, "{:?}", r.tails);
     assert!(r.heavy_tailed(DEFAULT_TAIL_LIMIT) >= 6, "{:?}", r.tails);
 }

@@ -156,3 +156,15 @@ pub fn points_at(scene: &Scene, at: &[(Vec3, Vec3)]) -> detp::detp::points::Poin
         world: at.iter().map(|(p, _)| p.as_dvec3()).collect(),
     }
 }
+
+/// A black 20 m floor at y = 0 under a point light of `intensity` W/sr at `height`, written
+/// to `dir`: the direct light alone, known in closed form.
+pub fn black_plane_scene(dir: &Path, height: f32, intensity: f32) -> PathBuf {
+    let doc = GltfDocument {
+        meshes: vec![square("floor", 0.0, 20.0, 0, 1.0)],
+        materials: vec![material("black", 0.0)],
+        lights: vec![point_light(Vec3::new(0.0, height, 0.0), intensity)],
+        ..GltfDocument::default()
+    };
+    write(dir, "plane.gltf", &doc)
+}
