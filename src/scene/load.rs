@@ -650,6 +650,8 @@ fn finish(
         positions: new_positions,
         normals: new_normals,
         triangles: new_triangles,
+        texcoords: Vec::new(),
+        colors: Vec::new(),
         triangle_materials: new_materials,
         materials,
         lights,

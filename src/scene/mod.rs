@@ -15,7 +15,7 @@ mod refine;
 pub use load::{load, load_bytes, LoadOptions};
 
 use crate::geom::Aabb;
-use glam::{DVec3, Vec3};
+use glam::{DVec3, Vec2, Vec3, Vec4};
 use std::f32::consts::PI;
 use std::fmt;
 use std::path::PathBuf;
@@ -135,6 +135,12 @@ pub struct Scene {
     /// Unit shading normal per vertex.
     pub normals: Vec<Vec3>,
     pub triangles: Vec<[u32; 3]>,
+    /// Texture coordinates per vertex, sets 0 and 1 (`TEXCOORD_0`, `TEXCOORD_1`; zero where
+    /// a primitive lacks the set). Empty when no primitive has any.
+    pub texcoords: Vec<[Vec2; 2]>,
+    /// Vertex colour per vertex (`COLOR_0`, linear RGBA; white where a primitive has none).
+    /// Empty when no primitive has one.
+    pub colors: Vec<Vec4>,
     /// Index into `materials` per triangle.
     pub triangle_materials: Vec<u32>,
     pub materials: Vec<Material>,
