@@ -4,9 +4,11 @@
 //! Layers, imports pointing down only: `cli` (in the binary) → `report` / `generate` /
 //! `render` → `estimate` (the pipeline: one call from points and options to irradiance,
 //! standard errors and statistics; see its example) → `detp` / `reference` → `photon` →
-//! `scene` / `embree` → `geom`, `atomic`. `embree` is the only module with `unsafe`.
+//! `bvh` (a scene's Embree BVH with its alpha filter) → `scene` / `embree` → `geom`,
+//! `atomic`. `embree` is the only module with `unsafe`.
 
 pub mod atomic;
+pub mod bvh;
 pub mod detp;
 pub mod embree;
 pub mod estimate;

@@ -5,7 +5,7 @@ use super::Failure;
 use detp::embree::{Device, TriangleScene};
 use detp::generate::{cornell, room, tree};
 use detp::photon::{trace_photons, write_ray_file, RayFileHeader, TraceSettings, Tracer};
-use detp::scene::{self, LightKind, LoadOptions, Projection, Scene};
+use detp::scene::{self, AlphaMode, LightKind, LoadOptions, Projection, Scene};
 use std::path::Path;
 use std::time::Instant;
 
@@ -21,7 +21,7 @@ pub fn load_scene(path: &Path, allow_external_files: bool) -> Result<Scene, Fail
 
 pub fn build_bvh(scene: &Scene) -> Result<TriangleScene, Failure> {
     let device = Device::new().map_err(|e| Failure::Internal(e.to_string()))?;
-    TriangleScene::new(&device, &scene.positions, &scene.triangles)
+    detp::bvh::build(&device, scene)
         .map_err(|e| Failure::Internal(format!("{}: {e}", scene.source.display())))
 }
 
@@ -73,12 +73,36 @@ pub fn info(path: &Path, allow_external_files: bool) -> Result<(), Failure> {
             String::new()
         };
         let sides = if m.double_sided { ", double-sided" } else { "" };
+        let texture = |what: &str, t: &Option<detp::scene::TextureRef>| match t {
+            Some(t) => {
+                let image = &scene.textures[t.texture as usize];
+                format!(
+                    " × {what} texture '{}' ({} × {}, TEXCOORD_{})",
+                    image.name, image.width, image.height, t.texcoord
+                )
+            }
+            None => String::new(),
+        };
+        let alpha = match m.alpha_mode {
+            AlphaMode::Opaque => String::new(),
+            AlphaMode::Mask { cutoff } => format!(", alpha MASK at {cutoff}"),
+            AlphaMode::Blend => ", alpha BLEND (coverage)".to_string(),
+        };
         println!(
-            "  {:<24} albedo {}{emission}{sides}; {count} triangles",
+            "  {:<24} albedo {}{}{emission}{}{sides}{alpha}; {count} triangles",
             m.name,
-            rgb(m.albedo)
+            rgb(m.albedo),
+            texture("base colour", &m.base_color_texture),
+            texture("emissive", &m.emissive_texture),
         );
     }
+    let texels: usize = scene.textures.iter().map(|t| t.texels.len()).sum();
+    println!(
+        "textures   {} images decoded, {:.1} MB; vertex colours {}",
+        scene.textures.len(),
+        (4 * texels) as f64 / 1e6,
+        if scene.colors.is_empty() { "no" } else { "yes" }
+    );
     println!("lights     {} punctual", scene.lights.len());
     for light in &scene.lights {
         let (kind, unit) = match light.kind {
@@ -139,9 +163,9 @@ pub fn info(path: &Path, allow_external_files: bool) -> Result<(), Failure> {
         r.replaced_normals
     );
     println!(
-        "ignored    {} non-triangle primitives, {} materials' textures (factors used), {} light ranges; \
-         metallic/roughness (surfaces are Lambertian)",
-        r.non_triangle_primitives, r.ignored_textures, r.ignored_light_ranges
+        "ignored    {} non-triangle primitives, {} light ranges; metallic/roughness and normal \
+         maps (surfaces are Lambertian)",
+        r.non_triangle_primitives, r.ignored_light_ranges
     );
     Ok(())
 }

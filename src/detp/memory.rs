@@ -12,10 +12,16 @@ use crate::scene::Scene;
 /// `max_bounces` + 1.
 pub fn segments_per_photon(scene: &Scene, max_bounces: u8) -> f64 {
     let (mut area, mut weighted) = (0.0f64, 0.0f64);
+    let texture_means: Vec<glam::Vec4> = scene.textures.iter().map(|t| t.mean()).collect();
     for t in 0..scene.triangles.len() as u32 {
         let a = f64::from(scene.triangle_area_normal(t).0);
         area += a;
-        weighted += a * f64::from(scene.material_of(t).albedo.max_element().min(1.0));
+        let material = scene.material_of(t);
+        let texture = material
+            .base_color_texture
+            .map_or(glam::Vec4::ONE, |r| texture_means[r.texture as usize]);
+        let albedo = material.albedo * texture.truncate();
+        weighted += a * f64::from(albedo.max_element().min(1.0));
     }
     let q = if area > 0.0 { weighted / area } else { 0.0 };
     let cap = f64::from(max_bounces) + 1.0;

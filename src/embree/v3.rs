@@ -1,7 +1,7 @@
 //! Embree 3 specifics: the intersect context and ray/hit layout that `rtcIntersect1` takes,
 //! and how a user-geometry callback finds its query context and reports a miss.
 
-use super::{ffi, Hit};
+use super::{ffi, triangles::RawHit};
 use glam::Vec3;
 
 /// Embree 3 needs one `RTCIntersectContext` per query; `rtcInitIntersectContext` is an
@@ -35,7 +35,13 @@ pub unsafe fn query_context_of(args: &ffi::RTCIntersectFunctionNArguments) -> *m
 /// `args` must be the arguments Embree passed to the callback.
 pub unsafe fn miss(_args: &ffi::RTCIntersectFunctionNArguments) {}
 
-fn empty_rayhit(origin: Vec3, direction: Vec3, t_near: f32, t_far: f32) -> ffi::RTCRayHit {
+fn empty_rayhit(
+    origin: Vec3,
+    direction: Vec3,
+    t_near: f32,
+    t_far: f32,
+    tag: u32,
+) -> ffi::RTCRayHit {
     ffi::RTCRayHit {
         ray: ffi::RTCRay {
             org_x: origin.x,
@@ -49,7 +55,8 @@ fn empty_rayhit(origin: Vec3, direction: Vec3, t_near: f32, t_far: f32) -> ffi::
             tfar: t_far,
             // Embree 3 ignores masks unless built with them; all bits set is right for both.
             mask: u32::MAX,
-            id: 0,
+            // The ray's own random bits, which alpha filters read (coverage).
+            id: tag,
             flags: 0,
         },
         hit: ffi::RTCHit {
@@ -77,12 +84,13 @@ pub unsafe fn intersect1_with_context(
     t_near: f32,
     t_far: f32,
 ) {
-    let mut rayhit = empty_rayhit(origin, direction, t_near, t_far);
+    let mut rayhit = empty_rayhit(origin, direction, t_near, t_far, 0);
     // SAFETY: guaranteed by the caller; `rayhit` lives on this frame for the call.
     unsafe { ffi::rtcIntersect1(scene, context, &mut rayhit) };
 }
 
-/// Closest hit of the ray `origin + t·direction`, t in (`t_near`, `t_far`).
+/// Closest hit of the ray `origin + t·direction`, t in (`t_near`, `t_far`), the ray
+/// carrying `tag` for filters.
 ///
 /// # Safety
 /// `scene` must be a committed, live scene.
@@ -93,8 +101,9 @@ pub unsafe fn intersect1(
     direction: Vec3,
     t_near: f32,
     t_far: f32,
-) -> Option<Hit> {
-    let mut rayhit = empty_rayhit(origin, direction, t_near, t_far);
+    tag: u32,
+) -> Option<RawHit> {
+    let mut rayhit = empty_rayhit(origin, direction, t_near, t_far, tag);
     let mut context = intersect_context();
     // SAFETY: the caller guarantees a committed live scene; `context` and `rayhit` are
     // valid, exclusively borrowed and outlive the call, which does not retain them.
@@ -102,9 +111,10 @@ pub unsafe fn intersect1(
     if rayhit.hit.geomID == ffi::RTC_INVALID_GEOMETRY_ID {
         return None;
     }
-    Some(Hit {
+    Some(RawHit {
         t: rayhit.ray.tfar,
-        triangle: rayhit.hit.primID,
+        primitive: rayhit.hit.primID,
+        instance: rayhit.hit.instID[0],
         normal: Vec3::new(rayhit.hit.Ng_x, rayhit.hit.Ng_y, rayhit.hit.Ng_z),
         u: rayhit.hit.u,
         v: rayhit.hit.v,
@@ -124,8 +134,9 @@ pub unsafe fn occluded1(
     direction: Vec3,
     t_near: f32,
     t_far: f32,
+    tag: u32,
 ) -> bool {
-    let mut ray = empty_rayhit(origin, direction, t_near, t_far).ray;
+    let mut ray = empty_rayhit(origin, direction, t_near, t_far, tag).ray;
     let mut context = intersect_context();
     // SAFETY: the caller guarantees a committed live scene; `context` and `ray` are valid,
     // exclusively borrowed and outlive the call, which does not retain them.

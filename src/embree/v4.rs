@@ -3,7 +3,7 @@
 //! arrays), geometry masks are on (default mask 1, so rays set all bits), and a
 //! user-geometry callback reports a miss by clearing `valid`.
 
-use super::{ffi, Hit};
+use super::{ffi, triangles::RawHit};
 use glam::Vec3;
 
 const LEVELS: usize = ffi::RTC_MAX_INSTANCE_LEVEL_COUNT as usize;
@@ -47,7 +47,13 @@ pub unsafe fn miss(args: &ffi::RTCIntersectFunctionNArguments) {
     unsafe { *args.valid = 0 };
 }
 
-fn empty_rayhit(origin: Vec3, direction: Vec3, t_near: f32, t_far: f32) -> ffi::RTCRayHit {
+fn empty_rayhit(
+    origin: Vec3,
+    direction: Vec3,
+    t_near: f32,
+    t_far: f32,
+    tag: u32,
+) -> ffi::RTCRayHit {
     ffi::RTCRayHit {
         ray: ffi::RTCRay {
             org_x: origin.x,
@@ -61,7 +67,8 @@ fn empty_rayhit(origin: Vec3, direction: Vec3, t_near: f32, t_far: f32) -> ffi::
             tfar: t_far,
             // Embree 4 masks geometry by default (geometry mask 1): accept every geometry.
             mask: u32::MAX,
-            id: 0,
+            // The ray's own random bits, which alpha filters read (coverage).
+            id: tag,
             flags: 0,
         },
         hit: ffi::RTCHit {
@@ -90,13 +97,14 @@ pub unsafe fn intersect1_with_context(
     t_near: f32,
     t_far: f32,
 ) {
-    let mut rayhit = empty_rayhit(origin, direction, t_near, t_far);
+    let mut rayhit = empty_rayhit(origin, direction, t_near, t_far, 0);
     let mut args = intersect_arguments(context);
     // SAFETY: guaranteed by the caller; `rayhit` and `args` live on this frame for the call.
     unsafe { ffi::rtcIntersect1(scene, &mut rayhit, &mut args) };
 }
 
-/// Closest hit of the ray `origin + t·direction`, t in (`t_near`, `t_far`).
+/// Closest hit of the ray `origin + t·direction`, t in (`t_near`, `t_far`), the ray
+/// carrying `tag` for filters.
 ///
 /// # Safety
 /// `scene` must be a committed, live scene.
@@ -107,8 +115,9 @@ pub unsafe fn intersect1(
     direction: Vec3,
     t_near: f32,
     t_far: f32,
-) -> Option<Hit> {
-    let mut rayhit = empty_rayhit(origin, direction, t_near, t_far);
+    tag: u32,
+) -> Option<RawHit> {
+    let mut rayhit = empty_rayhit(origin, direction, t_near, t_far, tag);
     let mut context = new_query_context();
     let mut args = intersect_arguments(&mut context);
     // SAFETY: the caller guarantees a committed live scene; `rayhit`, `context` and `args`
@@ -117,9 +126,10 @@ pub unsafe fn intersect1(
     if rayhit.hit.geomID == ffi::RTC_INVALID_GEOMETRY_ID {
         return None;
     }
-    Some(Hit {
+    Some(RawHit {
         t: rayhit.ray.tfar,
-        triangle: rayhit.hit.primID,
+        primitive: rayhit.hit.primID,
+        instance: rayhit.hit.instID[0],
         normal: Vec3::new(rayhit.hit.Ng_x, rayhit.hit.Ng_y, rayhit.hit.Ng_z),
         u: rayhit.hit.u,
         v: rayhit.hit.v,
@@ -139,8 +149,9 @@ pub unsafe fn occluded1(
     direction: Vec3,
     t_near: f32,
     t_far: f32,
+    tag: u32,
 ) -> bool {
-    let mut ray = empty_rayhit(origin, direction, t_near, t_far).ray;
+    let mut ray = empty_rayhit(origin, direction, t_near, t_far, tag).ray;
     let mut context = new_query_context();
     // `rtcInitOccludedArguments`, inline in C.
     let mut args = ffi::RTCOccludedArguments {

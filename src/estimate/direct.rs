@@ -103,6 +103,9 @@ struct Sampler<'a> {
     bvh: &'a TriangleScene,
     area: AreaEmitters,
     extent: f32,
+    /// Some surface covers partly (alpha BLEND): a shadow ray's answer is random, so the
+    /// punctual lights are sampled in the rounds too instead of once.
+    partial_coverage: bool,
 }
 
 /// Shadow rays stop this much (relative) short of the light, so the emitter's own
@@ -111,8 +114,9 @@ const SHORT_OF_LIGHT: f32 = 1.0 / 4096.0;
 
 impl Sampler<'_> {
     /// Irradiance from the punctual and directional lights at `p` on the side of unit
-    /// `n`, with shadow rays from `origin` (p lifted off its surface); counts the rays.
-    fn punctual(&self, p: Vec3, origin: Vec3, n: Vec3, rays: &mut u64) -> Vec3 {
+    /// `n`, with shadow rays from `origin` (p lifted off its surface) carrying `tag`;
+    /// counts the rays.
+    fn punctual(&self, p: Vec3, origin: Vec3, n: Vec3, tag: u32, rays: &mut u64) -> Vec3 {
         let mut e = Vec3::ZERO;
         for light in &self.scene.lights {
             match light.kind {
@@ -121,7 +125,10 @@ impl Sampler<'_> {
                     let cos = n.dot(to_light);
                     if cos > 0.0 {
                         *rays += 1;
-                        if !self.bvh.occluded(origin, to_light, 0.0, f32::INFINITY) {
+                        if !self
+                            .bvh
+                            .occluded_tagged(origin, to_light, 0.0, f32::INFINITY, tag)
+                        {
                             e += light.intensity * cos;
                         }
                     }
@@ -137,7 +144,7 @@ impl Sampler<'_> {
                     let falloff = light.angular_falloff(light.direction.dot(-to_light));
                     if cos > 0.0 && falloff > 0.0 {
                         *rays += 1;
-                        if self.visible(origin, light.position) {
+                        if self.visible(origin, light.position, tag) {
                             e += light.intensity * (falloff * cos / r2);
                         }
                     }
@@ -149,13 +156,13 @@ impl Sampler<'_> {
 
     /// Whether nothing lies between `origin` and `target`, short of the target by a
     /// relative margin (so the emitter's own surface never hides it).
-    fn visible(&self, origin: Vec3, target: Vec3) -> bool {
+    fn visible(&self, origin: Vec3, target: Vec3, tag: u32) -> bool {
         let d = target - origin;
         let r = d.length();
         r > 0.0
             && !self
                 .bvh
-                .occluded(origin, d / r, 0.0, r * (1.0 - SHORT_OF_LIGHT))
+                .occluded_tagged(origin, d / r, 0.0, r * (1.0 - SHORT_OF_LIGHT), tag)
     }
 
     /// One round's mean irradiance at `p` (shadow rays from `origin`) from the emissive
@@ -202,12 +209,14 @@ impl Sampler<'_> {
                 continue;
             }
             *rays += 1;
-            if !self.visible(origin, y) {
+            let tag = if self.partial_coverage { rng.bits() } else { 0 };
+            if !self.visible(origin, y, tag) {
                 continue;
             }
             // Le·cos·cos/r² over the area density p_emitter / A_triangle.
             let weight = f64::from(cos_x * cos_y / r2) * f64::from(area) / probability;
-            sum += material.emission.as_dvec3() * weight;
+            let emitted = self.scene.emission_at(t, su * (1.0 - u2), su * u2);
+            sum += emitted.as_dvec3() * weight;
         }
         sum / m as f64
     }
@@ -229,6 +238,7 @@ pub fn direct_irradiance(
         bvh,
         area: AreaEmitters::new(scene),
         extent: scene.extent(),
+        partial_coverage: scene.has_partial_coverage(),
     };
     let (min_rounds, max_rounds) = match samples {
         DirectSamples::Auto => (AUTO_MIN_ROUNDS, AUTO_MAX_ROUNDS),
@@ -244,14 +254,28 @@ pub fn direct_irradiance(
         .map(|(i, (&p, &n))| {
             let origin = offset_off_surface(p, n, sampler.extent);
             let mut rays = 0u64;
-            let exact = sampler.punctual(p, origin, n, &mut rays).as_dvec3();
+            let mut rng = PhotonRng::for_photon(seed ^ 0x4449_5245_4354, i as u64);
+            let sampled_punctual = sampler.partial_coverage && !scene.lights.is_empty();
+            let exact = if sampled_punctual {
+                DVec3::ZERO
+            } else {
+                sampler.punctual(p, origin, n, 0, &mut rays).as_dvec3()
+            };
             let (mut mean, mut se, mut taken) = (DVec3::ZERO, DVec3::ZERO, 0u64);
-            if !sampler.area.is_empty() && max_rounds > 0 {
-                let mut rng = PhotonRng::for_photon(seed ^ 0x4449_5245_4354, i as u64);
+            if (!sampler.area.is_empty() || sampled_punctual) && max_rounds > 0 {
                 let (mut sum, mut sum2) = (DVec3::ZERO, DVec3::ZERO);
                 let mut rounds = 0u32;
                 while rounds < max_rounds {
-                    let e = sampler.area_round(p, origin, n, &mut rng, &mut rays);
+                    let mut e = if sampler.area.is_empty() {
+                        DVec3::ZERO
+                    } else {
+                        sampler.area_round(p, origin, n, &mut rng, &mut rays)
+                    };
+                    if sampled_punctual {
+                        e += sampler
+                            .punctual(p, origin, n, rng.bits(), &mut rays)
+                            .as_dvec3();
+                    }
                     sum += e;
                     sum2 += e * e;
                     rounds += 1;
@@ -267,7 +291,9 @@ pub fn direct_irradiance(
                         }
                     }
                 }
-                taken = u64::from(rounds * ROUND);
+                if !sampler.area.is_empty() {
+                    taken = u64::from(rounds * ROUND);
+                }
             }
             progress(1);
             (exact + mean, se, rays, taken)

@@ -27,7 +27,7 @@
 //!
 //! let scene = load("scenes/cornell-box.gltf".as_ref(), &LoadOptions::default()).unwrap();
 //! let device = Device::new().unwrap();
-//! let bvh = TriangleScene::new(&device, &scene.positions, &scene.triangles).unwrap();
+//! let bvh = detp::bvh::build(&device, &scene).unwrap();
 //! let points = detp::detp::points::samples(&scene, 100, 1);
 //! let options = Options { photons: 200_000, ..Options::default() };
 //! let result = estimate(&scene, &bvh, &points, &options, &|_| {}).unwrap();

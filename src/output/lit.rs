@@ -15,14 +15,18 @@
 use super::gltf_writer::{
     CameraData, GltfDocument, LightData, MaterialData, MeshData, PunctualLight, VertexAttribute,
 };
-use crate::scene::{LightKind, Material, Scene};
+use crate::scene::{LightKind, Scene};
 use glam::{DVec3, Vec3};
 use serde_json::json;
 use std::f32::consts::PI;
 
-/// Radiance leaving a front face lit by irradiance `e`: `Le + albedo·E/π` (W/(m²·sr)).
-pub fn radiosity(material: &Material, e: DVec3) -> Vec3 {
-    material.emission + material.albedo * e.as_vec3() / PI
+/// Radiance leaving a front face lit by irradiance `e` at corner `corner` (0, 1, 2) of a
+/// triangle: `Le + albedo·E/π` (W/(m²·sr)), albedo and emission looked up at the vertex
+/// (textures at its coordinates: a vertex colour cannot carry texture detail between
+/// vertices).
+pub fn radiosity(scene: &Scene, triangle: u32, corner: usize, e: DVec3) -> Vec3 {
+    let (u, v) = [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0)][corner];
+    scene.emission_at(triangle, u, v) + scene.albedo_at(triangle, u, v) * e.as_vec3() / PI
 }
 
 /// The exposure that maps the 99th percentile of the brightest channel of `radiances`
@@ -87,14 +91,15 @@ fn face_mesh(
     };
     let mut e_values = Vec::new();
     let mut colours = Vec::new();
-    for (tri, _) in scene
+    for (t, tri) in scene
         .triangles
         .iter()
-        .zip(&scene.triangle_materials)
-        .filter(|(_, &tm)| tm as usize == material_index)
+        .enumerate()
+        .filter(|(t, _)| scene.triangle_materials[*t] as usize == material_index)
     {
-        let corners = if back { [tri[0], tri[2], tri[1]] } else { *tri };
-        for v in corners {
+        let order = if back { [0, 2, 1] } else { [0, 1, 2] };
+        for corner in order {
+            let v = tri[corner];
             let slot = &mut remap[v as usize];
             if *slot == u32::MAX {
                 *slot = mesh.positions.len() as u32;
@@ -105,7 +110,8 @@ fn face_mesh(
                 }
                 let e = irradiance[v as usize];
                 e_values.push(e.as_vec3());
-                colours.push((exposure * radiosity(material, e)).clamp(Vec3::ZERO, Vec3::ONE));
+                let radiance = radiosity(scene, t as u32, corner, e);
+                colours.push((exposure * radiance).clamp(Vec3::ZERO, Vec3::ONE));
             }
             mesh.indices.push(*slot);
         }
@@ -154,11 +160,11 @@ pub fn lit_document(
             .flat_map(|(t, tri)| {
                 let material = scene.material_of(t as u32);
                 let back = material.double_sided.then_some(irradiance.back);
-                tri.iter().flat_map(move |v| {
+                tri.iter().enumerate().flat_map(move |(corner, v)| {
                     [Some(irradiance.front), back]
                         .into_iter()
                         .flatten()
-                        .map(move |side| radiosity(material, side[*v as usize]))
+                        .map(move |side| radiosity(scene, t as u32, corner, side[*v as usize]))
                 })
             }),
     );

@@ -3,7 +3,7 @@
 
 use super::PhotonRng;
 use crate::geom::{offset_off_surface, orthonormal_basis};
-use crate::scene::{spot_ramp, LightKind, Scene};
+use crate::scene::{spot_ramp, CellGrid, LightKind, Scene};
 use glam::{DVec3, Vec3};
 use std::f32::consts::PI;
 
@@ -31,6 +31,9 @@ pub struct EmissionSample {
 pub struct EmitterTable {
     emitters: Vec<Emitter>,
     power: Vec<Vec3>,
+    /// Where photons leave a triangle with an emissive texture (by texel power); `None`
+    /// for lights and uniform emitters.
+    grids: Vec<Option<CellGrid>>,
     /// Cumulative selection probability, ending at 1.
     cdf: Vec<f64>,
     total_power: Vec3,
@@ -40,15 +43,18 @@ impl EmitterTable {
     pub fn new(scene: &Scene) -> EmitterTable {
         let mut emitters = Vec::new();
         let mut power = Vec::new();
+        let mut grids = Vec::new();
         for (i, light) in scene.lights.iter().enumerate() {
             emitters.push(Emitter::Light(i));
             power.push(scene.light_power(light));
+            grids.push(None);
         }
         for t in 0..scene.triangles.len() as u32 {
             let p = scene.triangle_emitted_power(t);
             if p.max_element() > 0.0 {
                 emitters.push(Emitter::Triangle(t));
                 power.push(p);
+                grids.push(CellGrid::of(scene, t).map(|(grid, _)| grid));
             }
         }
         let weights: Vec<f64> = power.iter().map(|p| p.as_dvec3().element_sum()).collect();
@@ -65,6 +71,7 @@ impl EmitterTable {
         EmitterTable {
             emitters,
             power,
+            grids,
             cdf,
             total_power,
         }
@@ -114,7 +121,7 @@ impl EmitterTable {
         }
         let u = (index as f64 + rng.uniform_f64()) / count as f64;
         let (k, probability) = self.select(u.min(1.0 - f64::EPSILON));
-        let power = (self.power[k].as_dvec3() / (count as f64 * probability)).as_vec3();
+        let mut power = (self.power[k].as_dvec3() / (count as f64 * probability)).as_vec3();
         let emitter = self.emitters[k];
         let (origin, direction) = match emitter {
             Emitter::Light(i) => {
@@ -139,10 +146,28 @@ impl EmitterTable {
             }
             Emitter::Triangle(t) => {
                 let [a, b, c] = scene.triangle_vertices(t);
-                let (_, normal) = scene.triangle_area_normal(t);
-                let su = rng.uniform().sqrt();
-                let v = rng.uniform();
-                let p = a * (1.0 - su) + b * (su * (1.0 - v)) + c * (su * v);
+                let (area, normal) = scene.triangle_area_normal(t);
+                let p = match &self.grids[k] {
+                    None => {
+                        let su = rng.uniform().sqrt();
+                        let v = rng.uniform();
+                        a * (1.0 - su) + b * (su * (1.0 - v)) + c * (su * v)
+                    }
+                    Some(grid) => {
+                        // By texel power: the photon carries π·Le(p)·A per face over its
+                        // density, which the texture's cells make nearly constant.
+                        let (u, v, density) = grid.sample(rng.uniform(), rng.uniform());
+                        let faces = if scene.material_of(t).double_sided {
+                            2.0
+                        } else {
+                            1.0
+                        };
+                        let emitted = scene.emission_at(t, u, v).as_dvec3()
+                            * f64::from(faces * PI * area / density);
+                        power = (emitted / (count as f64 * probability)).as_vec3();
+                        a * (1.0 - u - v) + b * u + c * v
+                    }
+                };
                 let side = if scene.material_of(t).double_sided && rng.uniform() < 0.5 {
                     -normal
                 } else {

@@ -25,6 +25,12 @@ impl PhotonRng {
         (self.0.next_u32() >> 8) as f32 * (1.0 / 16_777_216.0)
     }
 
+    /// 32 random bits, for rays that carry their own (see `TriangleScene::intersect_tagged`).
+    #[inline]
+    pub fn bits(&mut self) -> u32 {
+        self.0.next_u32()
+    }
+
     /// Uniform in [0, 1) with 53 random bits, for choices among many items.
     #[inline]
     pub fn uniform_f64(&mut self) -> f64 {

@@ -120,7 +120,14 @@ impl<'a> Tracer<'a> {
         let max_depth = settings.max_bounces.min(MAX_DEPTH);
         for depth in 0..=max_depth {
             stats.rays_cast += 1;
-            let Some(hit) = self.bvh.intersect(origin, direction, 0.0, f32::INFINITY) else {
+            // The photon's own bits for surfaces that cover partly (alpha BLEND).
+            let tag = (index as u32 ^ settings.seed as u32)
+                ^ (u32::from(depth) << 26)
+                ^ ((index >> 32) as u32).rotate_left(13);
+            let Some(hit) = self
+                .bvh
+                .intersect_tagged(origin, direction, 0.0, f32::INFINITY, tag)
+            else {
                 let t_exit = self.bound_exit(origin, direction);
                 if t_exit > 0.0 {
                     stats.segments += 1;
@@ -149,18 +156,22 @@ impl<'a> Tracer<'a> {
             stats.rays_cast += 1;
             let away = -facing;
             let through = offset_off_surface(point, away, self.extent);
-            let t_end = match self.bvh.intersect(through, direction, 0.0, f32::INFINITY) {
-                Some(second) => {
-                    // `through` sits `lift` off the first surface's plane; stepping back
-                    // along the ray by lift/cos returns to that plane, so the second hit
-                    // is at that distance plus `second.t` beyond the first.
-                    let lift = (through - point).dot(away);
-                    let cos = direction.dot(away).max(1e-6);
-                    let t_second = hit.t + lift / cos + second.t;
-                    t_second - self.end_margin.min(0.5 * (t_second - hit.t)).max(0.0)
-                }
-                None => self.bound_exit(origin, direction).max(hit.t),
-            };
+            let t_end =
+                match self
+                    .bvh
+                    .intersect_tagged(through, direction, 0.0, f32::INFINITY, !tag)
+                {
+                    Some(second) => {
+                        // `through` sits `lift` off the first surface's plane; stepping back
+                        // along the ray by lift/cos returns to that plane, so the second hit
+                        // is at that distance plus `second.t` beyond the first.
+                        let lift = (through - point).dot(away);
+                        let cos = direction.dot(away).max(1e-6);
+                        let t_second = hit.t + lift / cos + second.t;
+                        t_second - self.end_margin.min(0.5 * (t_second - hit.t)).max(0.0)
+                    }
+                    None => self.bound_exit(origin, direction).max(hit.t),
+                };
             stats.segments += 1;
             sink(Segment {
                 origin,
@@ -172,7 +183,7 @@ impl<'a> Tracer<'a> {
                 landed: true,
             });
 
-            let albedo = self.scene.material_of(hit.triangle).albedo;
+            let albedo = self.scene.albedo_at(hit.triangle, hit.u, hit.v);
             if depth == max_depth {
                 stats.truncated_power = (power * albedo).as_dvec3();
                 return stats;

@@ -198,7 +198,8 @@ impl PathTracer<'_> {
         };
         if cos_x > 0.0 && cos_y > 0.0 && self.visible(origin, w, r) {
             // Le·cos·cos/r² over the area pdf 1/A_total.
-            material.emission * (cos_x * cos_y / r2 * self.area.total_area as f32)
+            self.scene.emission_at(t, su * (1.0 - v), su * v)
+                * (cos_x * cos_y / r2 * self.area.total_area as f32)
         } else {
             Vec3::ZERO
         }
@@ -218,7 +219,7 @@ impl PathTracer<'_> {
             let Some(hit) = self.bvh.intersect(light.position, w, 0.0, f32::INFINITY) else {
                 continue;
             };
-            let albedo = self.scene.material_of(hit.triangle).albedo;
+            let albedo = self.scene.albedo_at(hit.triangle, hit.u, hit.v);
             if albedo.max_element() <= 0.0 {
                 continue;
             }
@@ -256,7 +257,7 @@ impl PathTracer<'_> {
             let Some(hit) = self.bvh.intersect(origin, dir, 0.0, f32::INFINITY) else {
                 break;
             };
-            let albedo = self.scene.material_of(hit.triangle).albedo;
+            let albedo = self.scene.albedo_at(hit.triangle, hit.u, hit.v);
             let survival = albedo.max_element().min(1.0);
             if survival <= 0.0 || rng.uniform() >= survival {
                 break;

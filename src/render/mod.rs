@@ -261,12 +261,13 @@ pub fn radiance_at_hits(
 /// `Le + albedo/π · E` (W/(m²·sr)) seen at a hit, `Le` on emitting faces only.
 fn surface_radiance(scene: &Scene, hit: &PixelHit, e: DVec3) -> Vec3 {
     let material = scene.material_of(hit.triangle);
+    let (u, v) = (hit.weights.y, hit.weights.z);
     let emitted = if hit.front || material.double_sided {
-        material.emission
+        scene.emission_at(hit.triangle, u, v)
     } else {
         Vec3::ZERO
     };
-    emitted + material.albedo * e.as_vec3() / PI
+    emitted + scene.albedo_at(hit.triangle, u, v) * e.as_vec3() / PI
 }
 
 /// Pixel values as the mean of each pixel's `samples` consecutive values (a box filter).

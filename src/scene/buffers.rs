@@ -44,7 +44,7 @@ pub fn load_buffers(
     Ok(buffers)
 }
 
-fn read_uri(
+pub(super) fn read_uri(
     folder: &Path,
     uri: &str,
     declared: usize,

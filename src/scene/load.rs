@@ -7,9 +7,12 @@
 //! naming the file, never a panic or an out-of-bounds read.
 
 use super::buffers::load_buffers;
-use super::{Camera, Light, LightKind, LoadReport, Material, Projection, Scene, SceneError};
+use super::images::{read_materials, MaterialSet};
+use super::{
+    AlphaMode, Camera, Light, LightKind, LoadReport, Material, Projection, Scene, SceneError,
+};
 use crate::geom::Aabb;
-use glam::{DMat3, DMat4, DVec3, Vec3};
+use glam::{DMat3, DMat4, DVec3, Vec2, Vec3, Vec4};
 use gltf::accessor::{DataType, Dimensions};
 use gltf::mesh::Mode;
 use std::path::Path;
@@ -26,6 +29,12 @@ struct Gathered {
     positions: Vec<DVec3>,
     /// Shading normal per vertex, when the file gives a usable one.
     normals: Vec<Option<DVec3>>,
+    /// TEXCOORD_0 and TEXCOORD_1 per vertex (zero where a primitive lacks the set).
+    texcoords: Vec<[Vec2; 2]>,
+    /// COLOR_0 per vertex (white where a primitive has none).
+    colors: Vec<Vec4>,
+    has_texcoords: bool,
+    has_colors: bool,
     triangles: Vec<[u32; 3]>,
     triangle_materials: Vec<u32>,
 }
@@ -47,15 +56,25 @@ pub fn load_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Sc
     let buffers = load_buffers(path, &document, blob, options.allow_external_files)?;
     let mut report = LoadReport::default();
 
-    let mut materials: Vec<Material> = document
-        .materials()
-        .map(|m| read_material(&m, &mut report))
-        .collect();
+    let MaterialSet {
+        mut materials,
+        textures,
+    } = read_materials(
+        path,
+        &document,
+        &buffers,
+        options.allow_external_files,
+        &mut report,
+    )?;
     let default_material = materials.len() as u32;
     materials.push(Material {
         name: "glTF default material".into(),
         albedo: Vec3::ONE,
+        opacity: 1.0,
+        base_color_texture: None,
         emission: Vec3::ZERO,
+        emissive_texture: None,
+        alpha_mode: AlphaMode::Opaque,
         double_sided: false,
     });
 
@@ -67,6 +86,10 @@ pub fn load_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Sc
     let mut gathered = Gathered {
         positions: Vec::new(),
         normals: Vec::new(),
+        texcoords: Vec::new(),
+        colors: Vec::new(),
+        has_texcoords: false,
+        has_colors: false,
         triangles: Vec::new(),
         triangle_materials: Vec::new(),
     };
@@ -115,7 +138,9 @@ pub fn load_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Sc
         }
         stack.extend(node.children().map(|c| (c, world)));
     }
-    Ok(finish(path, gathered, materials, lights, cameras, report))
+    let mut scene = finish(path, gathered, materials, lights, cameras, report);
+    scene.textures = textures;
+    Ok(scene)
 }
 
 /// A GLB's declared length must cover its 12-byte header and lie within the file: the glTF
@@ -194,41 +219,6 @@ fn validate(path: &Path, document: &gltf::Document) -> Result<(), SceneError> {
         path,
         format!("invalid glTF: {shown}{tail}"),
     ))
-}
-
-fn finite3(v: [f32; 3]) -> bool {
-    v.iter().all(|x| x.is_finite())
-}
-
-fn read_material(m: &gltf::Material, report: &mut LoadReport) -> Material {
-    let pbr = m.pbr_metallic_roughness();
-    if pbr.base_color_texture().is_some() || m.emissive_texture().is_some() {
-        report.ignored_textures += 1;
-    }
-    let base = pbr.base_color_factor();
-    let albedo = if finite3([base[0], base[1], base[2]]) {
-        Vec3::new(base[0], base[1], base[2]).clamp(Vec3::ZERO, Vec3::ONE)
-    } else {
-        report.non_finite_values += 1;
-        Vec3::ZERO
-    };
-    let strength = m.emissive_strength().unwrap_or(1.0);
-    let factor = m.emissive_factor();
-    let emission = if finite3(factor) && strength.is_finite() {
-        (Vec3::from(factor) * strength).max(Vec3::ZERO)
-    } else {
-        report.non_finite_values += 1;
-        Vec3::ZERO
-    };
-    Material {
-        name: m.name().map_or_else(
-            || format!("material {}", m.index().unwrap_or(0)),
-            String::from,
-        ),
-        albedo,
-        emission,
-        double_sided: m.double_sided(),
-    }
 }
 
 fn read_light(
@@ -506,6 +496,44 @@ fn gather_primitive(
             .filter(|n| n.is_finite() && *n != DVec3::ZERO);
         out.normals.push(n);
     }
+    let mut finite_or_zero = |v: [f32; 2]| {
+        if v[0].is_finite() && v[1].is_finite() {
+            Vec2::from(v)
+        } else {
+            report.non_finite_values += 1;
+            Vec2::ZERO
+        }
+    };
+    let mut sets = [Vec::new(), Vec::new()];
+    for (set, values) in sets.iter_mut().enumerate() {
+        if let Some(coords) = reader.read_tex_coords(set as u32) {
+            *values = coords.into_f32().map(&mut finite_or_zero).collect();
+            out.has_texcoords = true;
+        }
+    }
+    for i in 0..vertex_count {
+        out.texcoords.push([
+            sets[0].get(i).copied().unwrap_or(Vec2::ZERO),
+            sets[1].get(i).copied().unwrap_or(Vec2::ZERO),
+        ]);
+    }
+    match reader.read_colors(0) {
+        Some(colors) => {
+            out.has_colors = true;
+            let colors: Vec<[f32; 4]> = colors.into_rgba_f32().collect();
+            for i in 0..vertex_count {
+                let c = colors.get(i).copied().unwrap_or([1.0; 4]);
+                out.colors.push(if c.iter().all(|x| x.is_finite()) {
+                    Vec4::from(c).clamp(Vec4::ZERO, Vec4::ONE)
+                } else {
+                    Vec4::ONE
+                });
+            }
+        }
+        None => out
+            .colors
+            .extend(std::iter::repeat_n(Vec4::ONE, vertex_count)),
+    }
     let flip = DMat3::from_mat4(*world).determinant() < 0.0;
     let material = primitive
         .material()
@@ -551,6 +579,10 @@ fn finish(
     let Gathered {
         positions,
         normals,
+        texcoords,
+        colors,
+        has_texcoords,
+        has_colors,
         triangles,
         triangle_materials,
     } = gathered;
@@ -650,10 +682,19 @@ fn finish(
         positions: new_positions,
         normals: new_normals,
         triangles: new_triangles,
-        texcoords: Vec::new(),
-        colors: Vec::new(),
+        texcoords: if has_texcoords {
+            used.iter().map(|&i| texcoords[i as usize]).collect()
+        } else {
+            Vec::new()
+        },
+        colors: if has_colors {
+            used.iter().map(|&i| colors[i as usize]).collect()
+        } else {
+            Vec::new()
+        },
         triangle_materials: new_materials,
         materials,
+        textures: Vec::new(),
         lights,
         cameras,
         bounds,

@@ -9,10 +9,15 @@
 //! knows nothing of Embree, photons or discs.
 
 mod buffers;
+mod emissive;
+mod images;
 mod load;
 mod refine;
+mod texture;
 
+pub use emissive::CellGrid;
 pub use load::{load, load_bytes, LoadOptions};
+pub use texture::{Texture, TextureRef, UvTransform, Wrap};
 
 use crate::geom::Aabb;
 use glam::{DVec3, Vec2, Vec3, Vec4};
@@ -20,14 +25,32 @@ use std::f32::consts::PI;
 use std::fmt;
 use std::path::PathBuf;
 
+/// How a material's base-colour alpha makes it let light through (glTF `alphaMode`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AlphaMode {
+    /// Every ray stops (alpha ignored).
+    Opaque,
+    /// A ray passes where alpha < `cutoff` (`alphaCutoff`, default 0.5).
+    Mask { cutoff: f32 },
+    /// Alpha is coverage: a ray passes with probability 1 − alpha.
+    Blend,
+}
+
 /// A diffuse (Lambertian) material.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Material {
     pub name: String,
-    /// Diffuse reflectance per channel, in [0, 1] (glTF `baseColorFactor`).
+    /// Diffuse reflectance factor per channel, in [0, 1] (glTF `baseColorFactor` RGB); the
+    /// albedo at a point is this × the base-colour texture × COLOR_0 ([`Scene::albedo_at`]).
     pub albedo: Vec3,
-    /// Emitted radiance, W/(m²·sr) (`emissiveFactor` × `KHR_materials_emissive_strength`).
+    /// `baseColorFactor` alpha, in [0, 1].
+    pub opacity: f32,
+    pub base_color_texture: Option<TextureRef>,
+    /// Emitted radiance factor, W/(m²·sr) (`emissiveFactor` ×
+    /// `KHR_materials_emissive_strength`); × the emissive texture where there is one.
     pub emission: Vec3,
+    pub emissive_texture: Option<TextureRef>,
+    pub alpha_mode: AlphaMode,
     /// Whether both faces emit (glTF `doubleSided`); every face reflects either way.
     pub double_sided: bool,
 }
@@ -115,8 +138,6 @@ pub struct LoadReport {
     pub non_finite_values: usize,
     /// Primitives in modes other than triangles, strips and fans (points, lines).
     pub non_triangle_primitives: usize,
-    /// Materials whose base colour or emissive textures were ignored (factors used).
-    pub ignored_textures: usize,
     /// Lights dropped: zero intensity or invalid parameters.
     pub dropped_lights: usize,
     /// Point and spot lights whose `range` cut-off was ignored (transport is physical).
@@ -144,6 +165,8 @@ pub struct Scene {
     /// Index into `materials` per triangle.
     pub triangle_materials: Vec<u32>,
     pub materials: Vec<Material>,
+    /// Decoded images the materials refer to, each once however many materials use it.
+    pub textures: Vec<Texture>,
     pub lights: Vec<Light>,
     pub cameras: Vec<Camera>,
     /// Bounds of the positions, in the scene's frame.
@@ -209,16 +232,6 @@ impl Scene {
         }
     }
 
-    /// Radiant power (W, RGB) of one triangle: π·Le·area per emitting face.
-    pub fn triangle_emitted_power(&self, triangle: u32) -> Vec3 {
-        let material = self.material_of(triangle);
-        if !material.is_emissive() {
-            return Vec3::ZERO;
-        }
-        let faces = if material.double_sided { 2.0 } else { 1.0 };
-        faces * PI * self.triangle_area_normal(triangle).0 * material.emission
-    }
-
     /// Total emitted power of all lights and emissive triangles (W, RGB).
     pub fn total_power(&self) -> Vec3 {
         let punctual: Vec3 = self.lights.iter().map(|l| self.light_power(l)).sum();
@@ -251,10 +264,43 @@ impl Scene {
         for m in &self.triangle_materials {
             h.update(&m.to_le_bytes());
         }
+        let texture_ref = |h: &mut xxhash_rust::xxh3::Xxh3, t: &Option<TextureRef>| match t {
+            None => h.update(&[0]),
+            Some(t) => {
+                h.update(&[1, t.texcoord, t.nearest as u8]);
+                h.update(&t.texture.to_le_bytes());
+                for w in t.wrap {
+                    h.update(&[w as u8]);
+                }
+                if let Some(m) = t.transform {
+                    floats(h, &m.m);
+                }
+            }
+        };
         for m in &self.materials {
             floats(&mut h, &m.albedo.to_array());
+            floats(&mut h, &[m.opacity]);
             floats(&mut h, &m.emission.to_array());
             h.update(&[m.double_sided as u8]);
+            texture_ref(&mut h, &m.base_color_texture);
+            texture_ref(&mut h, &m.emissive_texture);
+            match m.alpha_mode {
+                AlphaMode::Opaque => h.update(&[0]),
+                AlphaMode::Mask { cutoff } => {
+                    h.update(&[1]);
+                    floats(&mut h, &[cutoff]);
+                }
+                AlphaMode::Blend => h.update(&[2]),
+            }
+        }
+        for t in &self.textures {
+            h.update(&t.digest().to_le_bytes());
+        }
+        for uv in &self.texcoords {
+            floats(&mut h, &[uv[0].x, uv[0].y, uv[1].x, uv[1].y]);
+        }
+        for c in &self.colors {
+            floats(&mut h, &c.to_array());
         }
         for l in &self.lights {
             let (kind, a, b) = match l.kind {

@@ -47,7 +47,7 @@ pub fn load_scene(path: &Path) -> Scene {
 
 pub fn bvh(scene: &Scene) -> TriangleScene {
     let device = Device::new().expect("Embree device");
-    TriangleScene::new(&device, &scene.positions, &scene.triangles).expect("BVH")
+    detp::bvh::build(&device, scene).expect("BVH")
 }
 
 /// A square of side `side` in the plane y = `height`, centred on the y axis, front face
