@@ -60,19 +60,20 @@ fn spot_power(intensity: f64, inner: f64, outer: f64) -> f64 {
 #[test]
 fn each_emitter_type_emits_its_power() {
     let dir = tempfile::tempdir().unwrap();
-    let scene = load_scene(&write(dir.path(), "lights.gltf", &four_emitter_doc()));
+    let scene = load_scene(&write(dir.path(), "lights.gltf", &four_emitter_doc())).with_sky(0.5);
     let table = EmitterTable::new(&scene);
     // Hand-computed: point 4πI; spot 2πI[(1 − cos 0.3) + (cos 0.3 − cos 0.6)/3];
-    // directional E·πR² with R = 3; emissive π·Le·area, area 0.25.
+    // directional E·πR² with R = 3; emissive π·Le·area, area 0.25; the sky L·πR²·2π.
     let expected = [
         ("point", 4.0 * PI * 2.0),
         ("spot", spot_power(3.0, 0.3, 0.6)),
         ("directional", 5.0 * PI * 9.0),
         ("emissive", PI * 4.0 * 0.25),
+        ("sky", 0.5 * PI * 9.0 * 2.0 * PI),
     ];
     let total: f64 = expected.iter().map(|e| e.1).sum();
     let n = 200_000u64;
-    let mut emitted = [0.0f64; 4];
+    let mut emitted = [0.0f64; 5];
     for i in 0..n {
         let mut rng = PhotonRng::for_photon(9, i);
         let s = table.emit(&scene, i, n, &mut rng).unwrap();
@@ -83,6 +84,7 @@ fn each_emitter_type_emits_its_power() {
                 LightKind::Directional => 2,
             },
             Emitter::Triangle(_) => 3,
+            Emitter::Sky => 4,
         };
         emitted[k] += f64::from(s.power.x);
         assert!((s.direction.length() - 1.0).abs() < 1e-5);

@@ -3,6 +3,7 @@
 
 use super::commands::{build_bvh, load_scene};
 use super::Failure;
+use super::{LightFlags, LoadFlags};
 use detp::detp::clip::DiscSupport;
 use detp::detp::points::{self, Points, Radius};
 use detp::detp::scan::{scan, SegmentSlices};
@@ -13,6 +14,7 @@ use detp::generate::tree;
 use detp::geom::Disc;
 use detp::photon::{trace_photons, PhotonRng, RaySet, TraceSettings, Tracer};
 use detp::scene::Scene;
+use detp::scene::NO_LIGHT_ADVICE;
 use glam::Vec3;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -67,15 +69,20 @@ fn raw_embree_rate(bvh: &TriangleScene, rays: &[(Vec3, Vec3, f32)]) -> f64 {
     rays.len() as f64 / seconds
 }
 
-pub fn trace(scene_path: Option<&Path>, photons: u64, repeats: usize) -> Result<(), Failure> {
+pub fn trace(
+    scene_path: Option<&Path>,
+    photons: u64,
+    repeats: usize,
+    light: &LightFlags,
+) -> Result<(), Failure> {
     let repeats = repeats.max(1);
     let (_temp, path) = tree_or(scene_path)?;
-    let scene = load_scene(&path, false)?;
+    let scene = load_scene(&path, &LoadFlags::local(light.clone()))?;
     let bvh = build_bvh(&scene)?;
     let tracer = Tracer::new(&scene, &bvh);
     if tracer.emitters().is_empty() {
         return Err(Failure::Input(format!(
-            "{}: the scene has no lights",
+            "{}: the scene has no lights and no emissive surfaces: {NO_LIGHT_ADVICE}",
             path.display()
         )));
     }
@@ -147,6 +154,8 @@ pub struct IrradianceBench {
     pub cap_seconds: f64,
     /// disc-octree depth (None: down to the disc diameter, §4.2).
     pub octree_depth: Option<u32>,
+    /// Light added to the scene (--sun, --sky).
+    pub light: LightFlags,
     /// Measure only the cost of clipping discs and of direct light.
     pub parts_only: bool,
 }
@@ -231,7 +240,7 @@ fn inner_loop_rate(rays: &RaySet, discs: &[Disc]) -> f64 {
 
 pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
     let (_temp, path) = tree_or(b.scene.as_deref())?;
-    let scene = load_scene(&path, false)?;
+    let scene = load_scene(&path, &LoadFlags::local(b.light.clone()))?;
     let bvh = build_bvh(&scene)?;
     let tracer = Tracer::new(&scene, &bvh);
     let device = bvh.device().clone();

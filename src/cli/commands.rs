@@ -1,22 +1,30 @@
 //! `detp info`, `detp trace` and `detp scene …`.
 
 use super::progress;
-use super::Failure;
+use super::{Failure, LoadFlags};
 use detp::embree::{Device, TriangleScene};
 use detp::generate::{cornell, room, tree};
 use detp::photon::{trace_photons, write_ray_file, RayFileHeader, TraceSettings, Tracer};
-use detp::scene::{self, LightKind, LoadOptions, Projection, Scene};
+use detp::scene::{self, LightKind, LoadOptions, Projection, Scene, NO_LIGHT_ADVICE};
 use std::path::Path;
 use std::time::Instant;
 
-pub fn load_scene(path: &Path, allow_external_files: bool) -> Result<Scene, Failure> {
-    scene::load(
+/// The scene for light transport: the file, with the sun and sky of the flags added.
+pub fn load_scene(path: &Path, flags: &LoadFlags) -> Result<Scene, Failure> {
+    let mut scene = scene::load(
         path,
         &LoadOptions {
-            allow_external_files,
+            allow_external_files: flags.allow_external_files,
         },
     )
-    .map_err(|e| Failure::Input(e.to_string()))
+    .map_err(|e| Failure::Input(e.to_string()))?;
+    if let Some(sun) = flags.light.sun {
+        scene = scene.with_sun(sun.azimuth, sun.elevation, sun.irradiance);
+    }
+    if let Some(radiance) = flags.light.sky {
+        scene = scene.with_sky(radiance);
+    }
+    Ok(scene)
 }
 
 pub fn build_bvh(scene: &Scene) -> Result<TriangleScene, Failure> {
@@ -29,8 +37,8 @@ fn rgb(v: glam::Vec3) -> String {
     format!("({:.4}, {:.4}, {:.4})", v.x, v.y, v.z)
 }
 
-pub fn info(path: &Path, allow_external_files: bool) -> Result<(), Failure> {
-    let scene = load_scene(path, allow_external_files)?;
+pub fn info(path: &Path, flags: &LoadFlags) -> Result<(), Failure> {
+    let scene = load_scene(path, flags)?;
     let o = scene.origin;
     let half = 0.5 * (scene.bounds.max - scene.bounds.min).as_dvec3();
     println!("scene      {}", path.display());
@@ -116,7 +124,20 @@ pub fn info(path: &Path, allow_external_files: bool) -> Result<(), Failure> {
         emissive.len(),
         rgb(emissive_power)
     );
+    if let Some(sky) = &scene.sky {
+        println!(
+            "sky        uniform radiance {} W/(m²·sr) above the horizon, power {} W into the bounding sphere",
+            rgb(sky.radiance),
+            rgb(scene.sky_power())
+        );
+    }
     println!("total      {} W", rgb(scene.total_power()));
+    if !scene.has_light() {
+        println!(
+            "no light   nothing emits: irradiance, render, trace, reference and compare refuse this scene; \
+             {NO_LIGHT_ADVICE}"
+        );
+    }
     println!("cameras    {}", scene.cameras.len());
     for c in &scene.cameras {
         let projection = match c.projection {
@@ -152,10 +173,10 @@ pub fn trace(
     seed: u64,
     max_bounces: u8,
     out: &Path,
-    allow_external_files: bool,
+    load: &LoadFlags,
     memory_limit: u64,
 ) -> Result<(), Failure> {
-    let scene = load_scene(path, allow_external_files)?;
+    let scene = load_scene(path, load)?;
     super::check_memory(
         &format!("storing the rays of {photons} photons"),
         detp::detp::memory::ray_store_bytes(&scene, photons, max_bounces),
@@ -166,7 +187,7 @@ pub fn trace(
     let tracer = Tracer::new(&scene, &bvh);
     if tracer.emitters().is_empty() && photons > 0 {
         return Err(Failure::Input(format!(
-            "{}: the scene has no lights and no emissive surfaces",
+            "{}: the scene has no lights and no emissive surfaces: {NO_LIGHT_ADVICE}",
             path.display()
         )));
     }

@@ -17,7 +17,8 @@ pub struct CompareArgs {
     pub reference_spp: u32,
     pub settings: CompareSettings,
     pub out_dir: PathBuf,
-    pub allow_external_files: bool,
+    /// Loading flags, and the light added to the scene (--sun, --sky).
+    pub load: super::LoadFlags,
 }
 
 fn write(path: &Path, text: &str) -> Result<(), Failure> {
@@ -26,7 +27,7 @@ fn write(path: &Path, text: &str) -> Result<(), Failure> {
 }
 
 pub fn run(args: &CompareArgs) -> Result<(), Failure> {
-    let scene = load_scene(&args.scene, args.allow_external_files)?;
+    let scene = load_scene(&args.scene, &args.load)?;
     let bvh = build_bvh(&scene)?;
     std::fs::create_dir_all(&args.out_dir)
         .map_err(|e| Failure::Input(format!("{}: cannot create ({e})", args.out_dir.display())))?;

@@ -92,7 +92,8 @@ pub struct IrradianceArgs {
     /// Cut triangles to this edge length (m, or % of the diagonal) before taking vertices.
     pub refine: Option<Radius>,
     pub stats: Option<PathBuf>,
-    pub allow_external_files: bool,
+    /// Loading flags, and the light added to the scene (--sun, --sky).
+    pub load: super::LoadFlags,
 }
 
 /// Bytes per vertex of a refined mesh while it is in use (position, normal, point, disc,
@@ -156,7 +157,7 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
             "--refine cuts the mesh whose vertices are the points: give --vertices".into(),
         ));
     }
-    let scene = load_scene(&args.scene, args.allow_external_files)?;
+    let scene = load_scene(&args.scene, &args.load)?;
     let bvh = build_bvh(&scene)?;
     phases.lap("load_seconds");
     // Photons are traced in the scene as loaded; a refined copy only supplies the points

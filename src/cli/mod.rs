@@ -139,6 +139,8 @@ enum BenchCommand {
         /// Timed runs per configuration; the median is reported.
         #[arg(long, default_value_t = 5)]
         repeats: usize,
+        #[command(flatten)]
+        light: LightFlags,
     },
     /// Every DETP method's time and memory against nR, nP and d, at 1 and 2 threads, and
     /// which wins in each of the paper's zones of r = Δx/d (§3).
@@ -182,6 +184,8 @@ enum BenchCommand {
         /// (rays per disc, at 8 to 64 sectors) and direct light (shadow rays per point).
         #[arg(long)]
         parts_only: bool,
+        #[command(flatten)]
+        light: LightFlags,
     },
 }
 
@@ -583,11 +587,94 @@ fn parse_positive(text: &str) -> Result<f64, String> {
     }
 }
 
-#[derive(clap::Args)]
+#[derive(clap::Args, Debug, Clone, PartialEq)]
 struct LoadFlags {
     /// Let buffer URIs point outside the scene's folder (absolute or ../ paths).
     #[arg(long)]
     allow_external_files: bool,
+    #[command(flatten)]
+    light: LightFlags,
+}
+
+impl LoadFlags {
+    /// Files inside the scene's folder only, with this light added.
+    fn local(light: LightFlags) -> LoadFlags {
+        LoadFlags {
+            allow_external_files: false,
+            light,
+        }
+    }
+}
+
+/// Default `--sun` irradiance, W/m² on a surface facing the sun: about clear-sky noon
+/// sunlight at sea level.
+const DEFAULT_SUN_IRRADIANCE: f32 = 1000.0;
+
+/// Light added to a scene, for scenes that carry none (or to add to their own).
+#[derive(clap::Args, Debug, Clone, Default, PartialEq)]
+struct LightFlags {
+    /// Add a sun: a directional light from AZIMUTH degrees (0 = the sun stands towards −Z,
+    /// glTF's forward; 90 = towards +X; 180 = towards +Z; 270 = towards −X) and ELEVATION
+    /// degrees above the horizontal XZ plane (more than 0, at most 90 = straight overhead;
+    /// +Y is up), giving IRRADIANCE W/m² on a surface facing it (default 1000, grey).
+    /// A horizontal surface receives IRRADIANCE × sin(ELEVATION).
+    #[arg(long, value_name = "AZIMUTH,ELEVATION[,IRRADIANCE]", value_parser = parse_sun, allow_hyphen_values = true)]
+    sun: Option<SunFlag>,
+    /// Add a uniform sky: RADIANCE W/(m²·sr) (grey, more than 0) from every direction
+    /// above the horizon (the XZ plane; none from below). Its light enters from outside
+    /// the scene's bounds; an open horizontal surface receives π × RADIANCE W/m². In
+    /// pictures, rays that leave the scene upwards show it.
+    #[arg(long, value_name = "RADIANCE", value_parser = parse_sky, allow_hyphen_values = true)]
+    sky: Option<f32>,
+}
+
+/// `--sun AZIMUTH,ELEVATION[,IRRADIANCE]`: degrees, degrees, W/m².
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SunFlag {
+    azimuth: f32,
+    elevation: f32,
+    irradiance: f32,
+}
+
+fn parse_sun(text: &str) -> Result<SunFlag, String> {
+    let usage = "give AZIMUTH,ELEVATION[,IRRADIANCE] in degrees, degrees and W/m² (e.g. 135,40 or 135,40,800)";
+    let numbers = text
+        .split(',')
+        .map(|part| part.trim().parse::<f32>())
+        .collect::<Result<Vec<f32>, _>>()
+        .map_err(|_| format!("'{text}' is not a list of numbers: {usage}"))?;
+    let (azimuth, elevation, irradiance) = match numbers[..] {
+        [a, e] => (a, e, DEFAULT_SUN_IRRADIANCE),
+        [a, e, i] => (a, e, i),
+        _ => return Err(format!("'{text}' has {} numbers: {usage}", numbers.len())),
+    };
+    if !(azimuth.is_finite() && elevation.is_finite() && irradiance.is_finite()) {
+        return Err(format!(
+            "'{text}' holds a number that is not finite: {usage}"
+        ));
+    }
+    if !(elevation > 0.0 && elevation <= 90.0) {
+        return Err(format!(
+            "elevation {elevation}° is not above the horizon: give more than 0 and at most 90 degrees"
+        ));
+    }
+    if irradiance <= 0.0 {
+        return Err(format!("irradiance {irradiance} W/m² is not positive"));
+    }
+    Ok(SunFlag {
+        azimuth,
+        elevation,
+        irradiance,
+    })
+}
+
+fn parse_sky(text: &str) -> Result<f32, String> {
+    match text.trim().parse::<f32>() {
+        Ok(l) if l.is_finite() && l > 0.0 => Ok(l),
+        _ => Err(format!(
+            "'{text}' is not a radiance: give a positive number of W/(m²·sr)"
+        )),
+    }
 }
 
 /// Counts written as integers or in scientific notation (`1e6`).
@@ -694,7 +781,7 @@ pub fn run() -> i32 {
 fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
     match command {
         Command::Batch { jobs, results } => batch::run(&jobs, results.as_deref(), memory_limit),
-        Command::Info { scene, load } => commands::info(&scene, load.allow_external_files),
+        Command::Info { scene, load } => commands::info(&scene, &load),
         Command::Trace {
             scene,
             photons,
@@ -708,7 +795,7 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
             seed,
             max_bounces,
             &out,
-            load.allow_external_files,
+            &load,
             memory_limit,
         ),
         Command::Compare(f) => compare::run(&compare::CompareArgs {
@@ -740,7 +827,7 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
                 memory_limit,
             },
             out_dir: f.out_dir,
-            allow_external_files: f.load.allow_external_files,
+            load: f.load,
         }),
         Command::Reference(f) => reference::run(
             &f.scene,
@@ -760,7 +847,7 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
                 max_depth: f.max_depth,
             },
             &f.out,
-            f.load.allow_external_files,
+            &f.load,
         ),
         Command::Irradiance(f) => f
             .out
@@ -781,7 +868,7 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
                     outputs,
                     refine: f.refine,
                     stats: f.stats,
-                    allow_external_files: f.load.allow_external_files,
+                    load: f.load,
                 })
             }),
         Command::Render(f) => match f.exposure {
@@ -806,7 +893,7 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
                 exposure: f.exposure,
                 stats: f.stats,
                 estimation: f.estimation.estimation(memory_limit),
-                allow_external_files: f.load.allow_external_files,
+                load: f.load,
             }),
         },
         Command::Scene(SceneCommand::Tree {
@@ -827,6 +914,7 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
             cap_seconds,
             octree_depth,
             parts_only,
+            light,
         }) => bench::irradiance(&bench::IrradianceBench {
             scene,
             photons,
@@ -838,11 +926,13 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
             cap_seconds,
             octree_depth,
             parts_only,
+            light,
         }),
         Command::Bench(BenchCommand::Trace {
             scene,
             photons,
             repeats,
-        }) => bench::trace(scene.as_deref(), photons, repeats),
+            light,
+        }) => bench::trace(scene.as_deref(), photons, repeats, &light),
     }
 }

@@ -99,9 +99,16 @@ pub fn run(
     points: &PointSource,
     settings: &ReferenceSettings,
     out: &Path,
-    allow_external_files: bool,
+    load: &super::LoadFlags,
 ) -> Result<(), Failure> {
-    let scene = load_scene(scene_path, allow_external_files)?;
+    let scene = load_scene(scene_path, load)?;
+    if !scene.has_light() {
+        return Err(Failure::Input(format!(
+            "{}: the scene has no lights and no emissive surfaces: {}",
+            scene_path.display(),
+            detp::scene::NO_LIGHT_ADVICE
+        )));
+    }
     let bvh = build_bvh(&scene)?;
     let pts = points.load(&scene, settings.seed)?;
     let bar = progress::bar(pts.len() as u64, "points");

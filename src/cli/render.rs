@@ -27,7 +27,8 @@ pub struct RenderArgs {
     pub exposure: Option<f32>,
     pub stats: Option<PathBuf>,
     pub estimation: Options,
-    pub allow_external_files: bool,
+    /// Loading flags, and the light added to the scene (--sun, --sky).
+    pub load: super::LoadFlags,
 }
 
 /// Largest width or height accepted.
@@ -98,7 +99,7 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
         ));
     }
     let mut phases = PhaseClock::start();
-    let scene = load_scene(&args.scene, args.allow_external_files)?;
+    let scene = load_scene(&args.scene, &args.load)?;
     let view = choose_view(args, &scene)?;
     let samples_per_pixel = (args.samples_side * args.samples_side) as usize;
     let samples = u64::from(view.width) * u64::from(view.height) * samples_per_pixel as u64;
@@ -163,6 +164,8 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
             visible.points.len(),
         )
     };
+    let mut radiance = radiance;
+    render::show_sky(mesh, &view, args.samples_side, &hits, &mut radiance);
     let radiance = render::pixel_means(&radiance, samples_per_pixel);
     phases.lap("shading_seconds");
 

@@ -5,7 +5,10 @@
 //! query each. Emissive triangles are sampled: in rounds of [`ROUND`] samples, each round
 //! a Latin hypercube over (emitter by power and first area coordinate, second area
 //! coordinate), so both are stratified; a point's estimate is the mean of its rounds, its
-//! standard error their spread. `Auto` takes rounds until the relative standard error is
+//! standard error their spread. The sky (`Scene::sky`) is sampled in the same rounds:
+//! [`ROUND`] cosine-distributed directions about the normal, on a Latin hypercube of the
+//! disc they are lifted from, each one occlusion ray; a direction above the horizon that
+//! nothing blocks adds π·L (the estimator of ∫ L·cosθ·V dω under the density cosθ/π). `Auto` takes rounds until the relative standard error is
 //! below [`AUTO_RELATIVE_ERROR`] (at least [`AUTO_MIN_ROUNDS`], at most
 //! [`AUTO_MAX_ROUNDS`]); a fixed count takes that many samples.
 //!
@@ -14,11 +17,12 @@
 //! it shares nothing with the photon tracer or the DETP methods.
 
 use crate::embree::TriangleScene;
-use crate::geom::offset_off_surface;
+use crate::geom::{offset_off_surface, orthonormal_basis};
 use crate::photon::PhotonRng;
-use crate::scene::{LightKind, Scene};
+use crate::scene::{LightKind, Scene, Sky};
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
+use std::f32::consts::PI;
 
 /// Emissive-triangle samples per round.
 pub const ROUND: u32 = 8;
@@ -30,7 +34,8 @@ pub const AUTO_MIN_ROUNDS: u32 = 16;
 /// Rounds `Auto` takes at most (1024 samples).
 pub const AUTO_MAX_ROUNDS: u32 = 128;
 
-/// How many emissive-triangle samples each point gets.
+/// How many samples of the emissive triangles (and of the sky, in the same rounds) each
+/// point gets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum DirectSamples {
     /// Until the relative standard error is below 0.5 % (128 to 1024 samples).
@@ -47,7 +52,7 @@ pub struct DirectLight {
     pub standard_error: Vec<DVec3>,
     /// Occlusion queries made.
     pub shadow_rays: u64,
-    /// Emissive-triangle samples taken, over all points.
+    /// Samples of the emissive triangles and of the sky taken, over all points.
     pub area_samples: u64,
 }
 
@@ -102,6 +107,7 @@ struct Sampler<'a> {
     scene: &'a Scene,
     bvh: &'a TriangleScene,
     area: AreaEmitters,
+    sky: Option<Sky>,
     extent: f32,
 }
 
@@ -169,13 +175,8 @@ impl Sampler<'_> {
         rays: &mut u64,
     ) -> DVec3 {
         let m = ROUND as usize;
-        let mut permutation: [u8; ROUND as usize] = std::array::from_fn(|i| i as u8);
-        for i in (1..m).rev() {
-            let j = ((rng.uniform() * (i + 1) as f32) as usize).min(i);
-            permutation.swap(i, j);
-        }
         let mut sum = DVec3::ZERO;
-        for (j, &column) in permutation.iter().enumerate() {
+        for (j, column) in permutation(rng).into_iter().enumerate() {
             let u1 = (j as f64 + rng.uniform_f64()) / m as f64;
             let u2 = ((f32::from(column) + rng.uniform()) / m as f32).min(1.0 - f32::EPSILON);
             let (t, probability, within) = self.area.select(u1);
@@ -213,6 +214,50 @@ impl Sampler<'_> {
     }
 }
 
+/// A random permutation of 0..ROUND.
+fn permutation(rng: &mut PhotonRng) -> [u8; ROUND as usize] {
+    let mut permutation: [u8; ROUND as usize] = std::array::from_fn(|i| i as u8);
+    for i in (1..ROUND as usize).rev() {
+        let j = ((rng.uniform() * (i + 1) as f32) as usize).min(i);
+        permutation.swap(i, j);
+    }
+    permutation
+}
+
+impl Sampler<'_> {
+    /// One round's mean irradiance at a point of unit normal `n` (shadow rays from
+    /// `origin`) from the sky: `ROUND` cosine-distributed directions, their (r², φ) of the
+    /// unit disc on a Latin hypercube.
+    fn sky_round(
+        &self,
+        sky: &Sky,
+        origin: Vec3,
+        n: Vec3,
+        rng: &mut PhotonRng,
+        rays: &mut u64,
+    ) -> DVec3 {
+        let m = ROUND as f32;
+        let (t, b) = orthonormal_basis(n);
+        let mut sum = DVec3::ZERO;
+        for (j, column) in permutation(rng).into_iter().enumerate() {
+            let r2 = ((j as f32 + rng.uniform()) / m).min(1.0);
+            let phi = 2.0 * PI * (f32::from(column) + rng.uniform()) / m;
+            let r = r2.sqrt();
+            let w = (r * phi.cos() * t + r * phi.sin() * b + (1.0 - r2).max(0.0).sqrt() * n)
+                .normalize();
+            let radiance = sky.radiance_towards(w);
+            if radiance.max_element() <= 0.0 || n.dot(w) <= 0.0 {
+                continue;
+            }
+            *rays += 1;
+            if !self.bvh.occluded(origin, w, 0.0, f32::INFINITY) {
+                sum += (PI * radiance).as_dvec3();
+            }
+        }
+        sum / f64::from(ROUND)
+    }
+}
+
 /// Direct irradiance at `points` with unit `normals` (scene frame): each point on the
 /// side its normal gives. `progress` is told of each point finished.
 pub fn direct_irradiance(
@@ -228,6 +273,7 @@ pub fn direct_irradiance(
         scene,
         bvh,
         area: AreaEmitters::new(scene),
+        sky: scene.sky,
         extent: scene.extent(),
     };
     let (min_rounds, max_rounds) = match samples {
@@ -246,12 +292,19 @@ pub fn direct_irradiance(
             let mut rays = 0u64;
             let exact = sampler.punctual(p, origin, n, &mut rays).as_dvec3();
             let (mut mean, mut se, mut taken) = (DVec3::ZERO, DVec3::ZERO, 0u64);
-            if !sampler.area.is_empty() && max_rounds > 0 {
+            let sampled = !sampler.area.is_empty() || sampler.sky.is_some();
+            if sampled && max_rounds > 0 {
                 let mut rng = PhotonRng::for_photon(seed ^ 0x4449_5245_4354, i as u64);
                 let (mut sum, mut sum2) = (DVec3::ZERO, DVec3::ZERO);
                 let mut rounds = 0u32;
                 while rounds < max_rounds {
-                    let e = sampler.area_round(p, origin, n, &mut rng, &mut rays);
+                    let mut e = DVec3::ZERO;
+                    if !sampler.area.is_empty() {
+                        e += sampler.area_round(p, origin, n, &mut rng, &mut rays);
+                    }
+                    if let Some(sky) = &sampler.sky {
+                        e += sampler.sky_round(sky, origin, n, &mut rng, &mut rays);
+                    }
                     sum += e;
                     sum2 += e * e;
                     rounds += 1;

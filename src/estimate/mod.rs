@@ -399,7 +399,8 @@ pub fn estimate_with_direct(
     };
     if options.rays.is_none() && tracer.emitters().is_empty() && options.photons > 0 {
         return Err(EstimateError::Input(format!(
-            "{scene_name}: the scene has no lights and no emissive surfaces"
+            "{scene_name}: the scene has no lights and no emissive surfaces: {}",
+            crate::scene::NO_LIGHT_ADVICE
         )));
     }
 

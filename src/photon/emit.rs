@@ -1,5 +1,11 @@
-//! Where photons start: every light and emissive triangle, chosen in proportion to its
-//! power, and the position and direction each emits from.
+//! Where photons start: every light, emissive triangle and the sky, chosen in proportion
+//! to its power, and the position and direction each emits from.
+//!
+//! The sky's photons come from outside the scene: a direction ω uniform over the upper
+//! hemisphere, and a point uniform on the disc of radius R (the bounding radius) facing ω,
+//! centred R beyond the bounds' centre along ω; the photon travels along −ω. The disc
+//! covers the scene seen from ω, and each (ω, point) carries the same share of the sky's
+//! flux L·πR²·2π, so every sky photon has equal power.
 
 use super::PhotonRng;
 use crate::geom::{offset_off_surface, orthonormal_basis};
@@ -14,6 +20,8 @@ pub enum Emitter {
     Light(usize),
     /// An emissive triangle.
     Triangle(u32),
+    /// The uniform sky (`Scene::sky`).
+    Sky,
 }
 
 /// A photon leaving an emitter.
@@ -50,6 +58,10 @@ impl EmitterTable {
                 emitters.push(Emitter::Triangle(t));
                 power.push(p);
             }
+        }
+        if scene.sky.is_some() {
+            emitters.push(Emitter::Sky);
+            power.push(scene.sky_power());
         }
         let weights: Vec<f64> = power.iter().map(|p| p.as_dvec3().element_sum()).collect();
         let total: f64 = weights.iter().sum();
@@ -151,6 +163,14 @@ impl EmitterTable {
                 let origin = offset_off_surface(p, side, scene.extent());
                 (origin, cosine_hemisphere(side, rng))
             }
+            Emitter::Sky => {
+                let radius = scene.bounding_radius();
+                let towards_sky = upper_hemisphere(rng);
+                let (t, b) = orthonormal_basis(towards_sky);
+                let (x, y) = uniform_disc(rng);
+                let centre = scene.bounds.centre() + towards_sky * radius;
+                (centre + radius * (x * t + y * b), -towards_sky)
+            }
         };
         Some(EmissionSample {
             emitter,
@@ -166,6 +186,14 @@ fn uniform_disc(rng: &mut PhotonRng) -> (f32, f32) {
     let r = rng.uniform().sqrt();
     let phi = 2.0 * PI * rng.uniform();
     (r * phi.cos(), r * phi.sin())
+}
+
+/// Uniform unit direction with +Y ≥ 0 (above the horizon).
+fn upper_hemisphere(rng: &mut PhotonRng) -> Vec3 {
+    let y = rng.uniform();
+    let r = (1.0 - y * y).max(0.0).sqrt();
+    let phi = 2.0 * PI * rng.uniform();
+    Vec3::new(r * phi.cos(), y, r * phi.sin())
 }
 
 fn uniform_sphere(rng: &mut PhotonRng) -> Vec3 {

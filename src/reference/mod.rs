@@ -6,7 +6,8 @@
 //! E_d(x) is the direct irradiance at x by next-event estimation to every light: punctual
 //! lights exactly (with the spot falloff and a visibility ray), directional lights
 //! likewise, and emissive triangles by one area sample. Emission reached by the path's
-//! own directions is never added, since next-event estimation already counts it.
+//! own directions is never added, since next-event estimation already counts it. The sky
+//! is the exception: a cosine-sampled direction that leaves the scene upwards adds π·L.
 //!
 //! Light from a punctual light relayed by one surface point y to a vertex x is found two
 //! ways, combined by multiple importance sampling (`paths`): y as the path's next vertex,

@@ -10,6 +10,11 @@
 //! share of the two-segment path x → y → light goes by the power heuristic on their
 //! densities at y in area measure, so the sum stays unbiased.
 //!
+//! The sky (`Scene::sky`) is found by the path's own cosine-distributed directions: one
+//! that leaves the scene above the horizon sees the sky's radiance L, and the estimator of
+//! the irradiance from it under the density cosθ/π is π·L, times the path's throughput.
+//! No next-event estimation samples the sky, so nothing counts it twice.
+//!
 //! It uses the scene model, the Embree triangle scene and the scale-aware surface offset;
 //! no estimator code, and not the photon tracer's sampling.
 
@@ -254,6 +259,9 @@ impl PathTracer<'_> {
             let dir = cosine_direction(x.facing, rng);
             let origin = offset_off_surface(x.position, x.facing, self.extent);
             let Some(hit) = self.bvh.intersect(origin, dir, 0.0, f32::INFINITY) else {
+                if let Some(sky) = &self.scene.sky {
+                    total += beta * (PI * sky.radiance_towards(dir));
+                }
                 break;
             };
             let albedo = self.scene.material_of(hit.triangle).albedo;

@@ -8,6 +8,9 @@
 //! Sides: a pixel sees the side of a triangle its ray arrives at. Irradiance is asked for
 //! on that side (the vertex normal, or its negation for a back face), and emission counts
 //! on the front face, or on both for a double-sided material, as photon emission does.
+//!
+//! A sample whose ray leaves the scene shows the sky's radiance (`Scene::sky`) where the
+//! ray goes up, and black where it goes down or the scene has no sky.
 
 use crate::detp::points::Points;
 use crate::embree::TriangleScene;
@@ -143,13 +146,7 @@ pub fn primary_hits(
     (0..view.width as usize * view.height as usize * per_pixel)
         .into_par_iter()
         .map(|i| {
-            let (pixel, sample) = ((i / per_pixel) as u32, (i % per_pixel) as u32);
-            let (origin, direction) = view.ray(
-                pixel % view.width,
-                pixel / view.width,
-                ((sample % k) as f32 + 0.5) / k as f32,
-                ((sample / k) as f32 + 0.5) / k as f32,
-            );
+            let (origin, direction) = sample_ray(view, k, i);
             let hit = bvh.intersect(origin, direction, 0.0, f32::INFINITY)?;
             let (_, normal) = scene.triangle_area_normal(hit.triangle);
             Some(PixelHit {
@@ -160,6 +157,39 @@ pub fn primary_hits(
             })
         })
         .collect()
+}
+
+/// The ray of sample `i` in the order of [`primary_hits`].
+fn sample_ray(view: &View, k: u32, i: usize) -> (Vec3, Vec3) {
+    let per_pixel = (k * k) as usize;
+    let (pixel, sample) = ((i / per_pixel) as u32, (i % per_pixel) as u32);
+    view.ray(
+        pixel % view.width,
+        pixel / view.width,
+        ((sample % k) as f32 + 0.5) / k as f32,
+        ((sample / k) as f32 + 0.5) / k as f32,
+    )
+}
+
+/// Puts the sky's radiance in the direction of each sample whose ray left the scene (a
+/// `None` of `hits`, from [`primary_hits`] with the same `view` and `k`) into `radiance`;
+/// nothing without a sky.
+pub fn show_sky(
+    scene: &Scene,
+    view: &View,
+    k: u32,
+    hits: &[Option<PixelHit>],
+    radiance: &mut [Vec3],
+) {
+    let Some(sky) = scene.sky else {
+        return;
+    };
+    radiance
+        .par_iter_mut()
+        .zip(hits)
+        .enumerate()
+        .filter(|(_, (_, hit))| hit.is_none())
+        .for_each(|(i, (l, _))| *l = sky.radiance_towards(sample_ray(view, k, i).1));
 }
 
 /// No point for this vertex side.

@@ -655,6 +655,7 @@ fn finish(
         triangle_materials: new_materials,
         materials,
         lights,
+        sky: None,
         cameras,
         bounds,
         report,

@@ -1,7 +1,9 @@
 //! The scene model: what light transport needs of a glTF 2.0 file, and nothing more.
 //!
 //! World-space triangles with shading normals, a Lambertian material per triangle
-//! (diffuse albedo, emitted radiance), `KHR_lights_punctual` lights, cameras and bounds.
+//! (diffuse albedo, emitted radiance), `KHR_lights_punctual` lights, cameras and bounds,
+//! and the light a caller may add to a scene that carries none: a sun (a directional
+//! light, [`Scene::with_sun`]) and a uniform sky ([`Scene::with_sky`]).
 //! Geometry is stored in f32 relative to the centre of the scene's bounds (`origin`, kept
 //! in f64), so a scene far from the world origin keeps its precision. Units follow
 //! DESIGN.md: metres; point and spot intensity in W/sr, directional in W/m², emission as
@@ -123,6 +125,40 @@ pub struct LoadReport {
     pub ignored_light_ranges: usize,
 }
 
+/// A uniform sky: the same radiance from every direction above the horizon (the XZ plane;
+/// +Y is up, as in glTF), none from below. Its light enters the scene from outside its
+/// bounds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sky {
+    /// W/(m²·sr), RGB.
+    pub radiance: Vec3,
+}
+
+impl Sky {
+    /// The radiance arriving from unit direction `towards` (pointing at the sky).
+    pub fn radiance_towards(&self, towards: Vec3) -> Vec3 {
+        if towards.y > 0.0 {
+            self.radiance
+        } else {
+            Vec3::ZERO
+        }
+    }
+}
+
+/// The name [`Scene::with_sun`] gives its light.
+pub const SUN_NAME: &str = "sun (--sun)";
+
+/// What to tell a user whose scene has no light: how to add one.
+pub const NO_LIGHT_ADVICE: &str = "light it with --sun AZIMUTH,ELEVATION[,IRRADIANCE] \
+     (a directional light: degrees, W/m²) or --sky RADIANCE (a uniform sky, W/(m²·sr))";
+
+/// The unit direction from the scene towards a sun at `azimuth_degrees` (0 towards −Z,
+/// glTF's forward; 90 towards +X) and `elevation_degrees` above the horizontal XZ plane.
+pub fn sun_direction(azimuth_degrees: f32, elevation_degrees: f32) -> Vec3 {
+    let (az, el) = (azimuth_degrees.to_radians(), elevation_degrees.to_radians());
+    Vec3::new(az.sin() * el.cos(), el.sin(), -az.cos() * el.cos()).normalize()
+}
+
 /// A scene ready for light transport.
 #[derive(Debug, Clone)]
 pub struct Scene {
@@ -145,6 +181,8 @@ pub struct Scene {
     pub triangle_materials: Vec<u32>,
     pub materials: Vec<Material>,
     pub lights: Vec<Light>,
+    /// A uniform sky around the scene, when the caller added one ([`Scene::with_sky`]).
+    pub sky: Option<Sky>,
     pub cameras: Vec<Camera>,
     /// Bounds of the positions, in the scene's frame.
     pub bounds: Aabb,
@@ -209,6 +247,50 @@ impl Scene {
         }
     }
 
+    /// Radiant power (W, RGB) the sky sends into the sphere circumscribing the bounds:
+    /// through the disc of radius R facing each direction ω of the upper hemisphere flows
+    /// L·πR² per steradian, so 2π·πR²·L in all.
+    pub fn sky_power(&self) -> Vec3 {
+        self.sky.map_or(Vec3::ZERO, |sky| {
+            let r = self.bounding_radius();
+            2.0 * PI * PI * r * r * sky.radiance
+        })
+    }
+
+    /// Whether anything emits: a light, an emissive surface or the sky.
+    pub fn has_light(&self) -> bool {
+        self.total_power().max_element() > 0.0
+    }
+
+    /// This scene with a sun added: a directional light named [`SUN_NAME`] at
+    /// `azimuth_degrees` (0 towards −Z, increasing towards +X) and `elevation_degrees`
+    /// above the horizontal plane, giving `irradiance` W/m² on a surface facing it. The
+    /// caller validates the numbers (finite, elevation in (0, 90], irradiance > 0).
+    pub fn with_sun(
+        mut self,
+        azimuth_degrees: f32,
+        elevation_degrees: f32,
+        irradiance: f32,
+    ) -> Scene {
+        self.lights.push(Light {
+            name: SUN_NAME.to_string(),
+            kind: LightKind::Directional,
+            position: Vec3::ZERO,
+            direction: -sun_direction(azimuth_degrees, elevation_degrees),
+            intensity: Vec3::splat(irradiance),
+        });
+        self
+    }
+
+    /// This scene under a uniform sky of `radiance` W/(m²·sr) (grey) from every direction
+    /// above the horizon; it replaces any sky it had.
+    pub fn with_sky(mut self, radiance: f32) -> Scene {
+        self.sky = Some(Sky {
+            radiance: Vec3::splat(radiance),
+        });
+        self
+    }
+
     /// Radiant power (W, RGB) of one triangle: π·Le·area per emitting face.
     pub fn triangle_emitted_power(&self, triangle: u32) -> Vec3 {
         let material = self.material_of(triangle);
@@ -219,17 +301,17 @@ impl Scene {
         faces * PI * self.triangle_area_normal(triangle).0 * material.emission
     }
 
-    /// Total emitted power of all lights and emissive triangles (W, RGB).
+    /// Total emitted power of all lights, emissive triangles and the sky (W, RGB).
     pub fn total_power(&self) -> Vec3 {
         let punctual: Vec3 = self.lights.iter().map(|l| self.light_power(l)).sum();
         let emissive: Vec3 = (0..self.triangles.len() as u32)
             .map(|t| self.triangle_emitted_power(t))
             .sum();
-        punctual + emissive
+        punctual + emissive + self.sky_power()
     }
 
     /// A 64-bit digest of everything light transport reads (geometry, materials, lights,
-    /// frame), so that a ray file can be checked against the scene it is used with.
+    /// sky, frame), so that a ray file can be checked against the scene it is used with.
     pub fn content_hash(&self) -> u64 {
         let mut h = xxhash_rust::xxh3::Xxh3::new();
         let floats = |h: &mut xxhash_rust::xxh3::Xxh3, v: &[f32]| {
@@ -270,6 +352,10 @@ impl Scene {
             floats(&mut h, &l.position.to_array());
             floats(&mut h, &l.direction.to_array());
             floats(&mut h, &l.intensity.to_array());
+        }
+        if let Some(sky) = &self.sky {
+            h.update(b"sky");
+            floats(&mut h, &sky.radiance.to_array());
         }
         h.digest()
     }
