@@ -32,14 +32,16 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Print what a glTF scene holds for light transport: triangles, materials, lights
-    /// with their power, cameras, bounds, and what was dropped or ignored.
+    /// with their power (and the --sun and --sky given), cameras, bounds, and what was
+    /// dropped or ignored; for a scene with no light, how to add one.
     Info {
         /// The scene (.gltf or .glb).
         scene: PathBuf,
         #[command(flatten)]
         load: LoadFlags,
     },
-    /// Trace photons from the scene's lights and write their ray segments to a ray file.
+    /// Trace photons from the scene's lights (and --sun, --sky) and write their ray
+    /// segments to a ray file.
     Trace {
         /// The scene (.gltf or .glb).
         scene: PathBuf,
@@ -74,7 +76,8 @@ enum Command {
     /// plots (SVG, PNG) of error against time and of time against r = Δx/d.
     Compare(CompareFlags),
     /// Render the scene lit by DETP to an EXR image of linear radiance
-    /// L = Le + albedo/π·E (W/(m²·sr)), one primary ray per pixel centre (or --spp).
+    /// L = Le + albedo/π·E (W/(m²·sr)), one primary ray per pixel centre (or --spp); with
+    /// --sky, rays that leave the scene upwards show the sky's radiance.
     Render(RenderFlags),
     /// Run the jobs of a TOML file (scene × command × parameters × outputs), one results
     /// folder per job with its outputs and stats.json. A rerun skips the jobs whose outputs
@@ -312,12 +315,14 @@ struct EstimationFlags {
     /// falling with more photons.
     #[arg(long, default_value = "auto")]
     radius: detp::detp::points::Radius,
-    /// Direct light: shadow-rays (exact for point, spot and directional lights, sampled
-    /// for emissive surfaces; DETP then counts only light that has bounced) or detp (the
+    /// Direct light: shadow-rays (exact for point, spot and directional lights and --sun,
+    /// sampled for emissive surfaces and --sky; DETP then counts only light that has
+    /// bounced) or detp (the
     /// paper's pure estimator: DETP counts all light).
     #[arg(long, default_value = "shadow-rays", value_parser = parse_direct)]
     direct: detp::estimate::DirectMode,
-    /// With --direct shadow-rays: samples of the emissive surfaces per point (whole rounds
+    /// With --direct shadow-rays: samples of the emissive surfaces and of the sky (one
+    /// occlusion ray each) per point (whole rounds
     /// of 8, at least 16), or auto (rounds of 8 until the relative standard error is below
     /// 0.5 %, 128 to 1024).
     #[arg(long, default_value = "auto", value_parser = parse_direct_samples)]
