@@ -45,12 +45,17 @@ pub struct EmitterTable {
 }
 
 impl EmitterTable {
+    /// The table of every emitter with power; a directional light or sky around a scene
+    /// of no extent has none (its disc has radius 0) and is left out.
     pub fn new(scene: &Scene) -> EmitterTable {
         let mut emitters = Vec::new();
         let mut power = Vec::new();
         for (i, light) in scene.lights.iter().enumerate() {
-            emitters.push(Emitter::Light(i));
-            power.push(scene.light_power(light));
+            let p = scene.light_power(light);
+            if p.max_element() > 0.0 {
+                emitters.push(Emitter::Light(i));
+                power.push(p);
+            }
         }
         for t in 0..scene.triangles.len() as u32 {
             let p = scene.triangle_emitted_power(t);
@@ -59,7 +64,7 @@ impl EmitterTable {
                 power.push(p);
             }
         }
-        if scene.sky.is_some() {
+        if scene.sky_power().max_element() > 0.0 {
             emitters.push(Emitter::Sky);
             power.push(scene.sky_power());
         }
