@@ -616,7 +616,7 @@ impl LoadFlags {
 const DEFAULT_SUN_IRRADIANCE: f32 = 1000.0;
 
 /// Light added to a scene, for scenes that carry none (or to add to their own).
-#[derive(clap::Args, Debug, Clone, Default, PartialEq)]
+#[derive(clap::Args, Debug, Clone, PartialEq)]
 struct LightFlags {
     /// Add a sun: a directional light from AZIMUTH degrees (0 = the sun stands towards −Z,
     /// glTF's forward; 90 = towards +X; 180 = towards +Z; 270 = towards −X) and ELEVATION

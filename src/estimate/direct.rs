@@ -8,9 +8,10 @@
 //! standard error their spread. The sky (`Scene::sky`) is sampled in the same rounds:
 //! [`ROUND`] cosine-distributed directions about the normal, on a Latin hypercube of the
 //! disc they are lifted from, each one occlusion ray; a direction above the horizon that
-//! nothing blocks adds π·L (the estimator of ∫ L·cosθ·V dω under the density cosθ/π). `Auto` takes rounds until the relative standard error is
-//! below [`AUTO_RELATIVE_ERROR`] (at least [`AUTO_MIN_ROUNDS`], at most
-//! [`AUTO_MAX_ROUNDS`]); a fixed count takes that many samples.
+//! nothing blocks adds π·L (the estimator of ∫ L·cosθ·V dω under the density cosθ/π).
+//! `Auto` takes rounds until the relative standard error is below [`AUTO_RELATIVE_ERROR`]
+//! (at least [`AUTO_MIN_ROUNDS`], at most [`AUTO_MAX_ROUNDS`]); a fixed count takes that
+//! many samples.
 //!
 //! Randomness is keyed by (seed, point index): the result does not depend on the thread
 //! count. This module uses the scene model, the triangle BVH and `geom`'s surface offset;
@@ -24,7 +25,7 @@ use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 use std::f32::consts::PI;
 
-/// Emissive-triangle samples per round.
+/// Samples per round: of the emissive triangles, and as many sky directions.
 pub const ROUND: u32 = 8;
 /// Relative standard error `Auto` stops at.
 pub const AUTO_RELATIVE_ERROR: f64 = 0.005;
