@@ -32,14 +32,16 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Print what a glTF scene holds for light transport: triangles, materials, lights
-    /// with their power, cameras, bounds, and what was dropped or ignored.
+    /// with their power (and the --sun and --sky given), cameras, bounds, and what was
+    /// dropped or ignored; for a scene with no light, how to add one.
     Info {
         /// The scene (.gltf or .glb).
         scene: PathBuf,
         #[command(flatten)]
         load: LoadFlags,
     },
-    /// Trace photons from the scene's lights and write their ray segments to a ray file.
+    /// Trace photons from the scene's lights (and --sun, --sky) and write their ray
+    /// segments to a ray file.
     Trace {
         /// The scene (.gltf or .glb).
         scene: PathBuf,
@@ -74,7 +76,8 @@ enum Command {
     /// plots (SVG, PNG) of error against time and of time against r = Δx/d.
     Compare(CompareFlags),
     /// Render the scene lit by DETP to an EXR image of linear radiance
-    /// L = Le + albedo/π·E (W/(m²·sr)), one primary ray per pixel centre (or --spp).
+    /// L = Le + albedo/π·E (W/(m²·sr)), one primary ray per pixel centre (or --spp); with
+    /// --sky, rays that leave the scene upwards show the sky's radiance.
     Render(RenderFlags),
     /// Run the jobs of a TOML file (scene × command × parameters × outputs), one results
     /// folder per job with its outputs and stats.json. A rerun skips the jobs whose outputs
@@ -139,6 +142,8 @@ enum BenchCommand {
         /// Timed runs per configuration; the median is reported.
         #[arg(long, default_value_t = 5)]
         repeats: usize,
+        #[command(flatten)]
+        light: LightFlags,
     },
     /// Every DETP method's time and memory against nR, nP and d, at 1 and 2 threads, and
     /// which wins in each of the paper's zones of r = Δx/d (§3).
@@ -182,6 +187,8 @@ enum BenchCommand {
         /// (rays per disc, at 8 to 64 sectors) and direct light (shadow rays per point).
         #[arg(long)]
         parts_only: bool,
+        #[command(flatten)]
+        light: LightFlags,
     },
 }
 
@@ -308,12 +315,14 @@ struct EstimationFlags {
     /// falling with more photons.
     #[arg(long, default_value = "auto")]
     radius: detp::detp::points::Radius,
-    /// Direct light: shadow-rays (exact for point, spot and directional lights, sampled
-    /// for emissive surfaces; DETP then counts only light that has bounced) or detp (the
+    /// Direct light: shadow-rays (exact for point, spot and directional lights and --sun,
+    /// sampled for emissive surfaces and --sky; DETP then counts only light that has
+    /// bounced) or detp (the
     /// paper's pure estimator: DETP counts all light).
     #[arg(long, default_value = "shadow-rays", value_parser = parse_direct)]
     direct: detp::estimate::DirectMode,
-    /// With --direct shadow-rays: samples of the emissive surfaces per point (whole rounds
+    /// With --direct shadow-rays: samples of the emissive surfaces and of the sky (one
+    /// occlusion ray each) per point (whole rounds
     /// of 8, at least 16), or auto (rounds of 8 until the relative standard error is below
     /// 0.5 %, 128 to 1024).
     #[arg(long, default_value = "auto", value_parser = parse_direct_samples)]
@@ -583,11 +592,94 @@ fn parse_positive(text: &str) -> Result<f64, String> {
     }
 }
 
-#[derive(clap::Args)]
+#[derive(clap::Args, Debug, Clone, PartialEq)]
 struct LoadFlags {
     /// Let buffer URIs point outside the scene's folder (absolute or ../ paths).
     #[arg(long)]
     allow_external_files: bool,
+    #[command(flatten)]
+    light: LightFlags,
+}
+
+impl LoadFlags {
+    /// Files inside the scene's folder only, with this light added.
+    fn local(light: LightFlags) -> LoadFlags {
+        LoadFlags {
+            allow_external_files: false,
+            light,
+        }
+    }
+}
+
+/// Default `--sun` irradiance, W/m² on a surface facing the sun: about clear-sky noon
+/// sunlight at sea level.
+const DEFAULT_SUN_IRRADIANCE: f32 = 1000.0;
+
+/// Light added to a scene, for scenes that carry none (or to add to their own).
+#[derive(clap::Args, Debug, Clone, PartialEq)]
+struct LightFlags {
+    /// Add a sun: a directional light from AZIMUTH degrees (0 = the sun stands towards −Z,
+    /// glTF's forward; 90 = towards +X; 180 = towards +Z; 270 = towards −X) and ELEVATION
+    /// degrees above the horizontal XZ plane (more than 0, at most 90 = straight overhead;
+    /// +Y is up), giving IRRADIANCE W/m² on a surface facing it (default 1000, grey).
+    /// A horizontal surface receives IRRADIANCE × sin(ELEVATION).
+    #[arg(long, value_name = "AZIMUTH,ELEVATION[,IRRADIANCE]", value_parser = parse_sun, allow_hyphen_values = true)]
+    sun: Option<SunFlag>,
+    /// Add a uniform sky: RADIANCE W/(m²·sr) (grey, more than 0) from every direction
+    /// above the horizon (the XZ plane; none from below). Its light enters from outside
+    /// the scene's bounds; an open horizontal surface receives π × RADIANCE W/m². In
+    /// pictures, rays that leave the scene upwards show it.
+    #[arg(long, value_name = "RADIANCE", value_parser = parse_sky, allow_hyphen_values = true)]
+    sky: Option<f32>,
+}
+
+/// `--sun AZIMUTH,ELEVATION[,IRRADIANCE]`: degrees, degrees, W/m².
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SunFlag {
+    azimuth: f32,
+    elevation: f32,
+    irradiance: f32,
+}
+
+fn parse_sun(text: &str) -> Result<SunFlag, String> {
+    let usage = "give AZIMUTH,ELEVATION[,IRRADIANCE] in degrees, degrees and W/m² (e.g. 135,40 or 135,40,800)";
+    let numbers = text
+        .split(',')
+        .map(|part| part.trim().parse::<f32>())
+        .collect::<Result<Vec<f32>, _>>()
+        .map_err(|_| format!("'{text}' is not a list of numbers: {usage}"))?;
+    let (azimuth, elevation, irradiance) = match numbers[..] {
+        [a, e] => (a, e, DEFAULT_SUN_IRRADIANCE),
+        [a, e, i] => (a, e, i),
+        _ => return Err(format!("'{text}' has {} numbers: {usage}", numbers.len())),
+    };
+    if !(azimuth.is_finite() && elevation.is_finite() && irradiance.is_finite()) {
+        return Err(format!(
+            "'{text}' holds a number that is not finite: {usage}"
+        ));
+    }
+    if !(elevation > 0.0 && elevation <= 90.0) {
+        return Err(format!(
+            "elevation {elevation}° is not above the horizon: give more than 0 and at most 90 degrees"
+        ));
+    }
+    if irradiance <= 0.0 {
+        return Err(format!("irradiance {irradiance} W/m² is not positive"));
+    }
+    Ok(SunFlag {
+        azimuth,
+        elevation,
+        irradiance,
+    })
+}
+
+fn parse_sky(text: &str) -> Result<f32, String> {
+    match text.trim().parse::<f32>() {
+        Ok(l) if l.is_finite() && l > 0.0 => Ok(l),
+        _ => Err(format!(
+            "'{text}' is not a radiance: give a positive number of W/(m²·sr)"
+        )),
+    }
 }
 
 /// Counts written as integers or in scientific notation (`1e6`).
@@ -694,7 +786,7 @@ pub fn run() -> i32 {
 fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
     match command {
         Command::Batch { jobs, results } => batch::run(&jobs, results.as_deref(), memory_limit),
-        Command::Info { scene, load } => commands::info(&scene, load.allow_external_files),
+        Command::Info { scene, load } => commands::info(&scene, &load),
         Command::Trace {
             scene,
             photons,
@@ -708,7 +800,7 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
             seed,
             max_bounces,
             &out,
-            load.allow_external_files,
+            &load,
             memory_limit,
         ),
         Command::Compare(f) => compare::run(&compare::CompareArgs {
@@ -740,7 +832,7 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
                 memory_limit,
             },
             out_dir: f.out_dir,
-            allow_external_files: f.load.allow_external_files,
+            load: f.load,
         }),
         Command::Reference(f) => reference::run(
             &f.scene,
@@ -760,7 +852,7 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
                 max_depth: f.max_depth,
             },
             &f.out,
-            f.load.allow_external_files,
+            &f.load,
         ),
         Command::Irradiance(f) => f
             .out
@@ -781,7 +873,7 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
                     outputs,
                     refine: f.refine,
                     stats: f.stats,
-                    allow_external_files: f.load.allow_external_files,
+                    load: f.load,
                 })
             }),
         Command::Render(f) => match f.exposure {
@@ -806,7 +898,7 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
                 exposure: f.exposure,
                 stats: f.stats,
                 estimation: f.estimation.estimation(memory_limit),
-                allow_external_files: f.load.allow_external_files,
+                load: f.load,
             }),
         },
         Command::Scene(SceneCommand::Tree {
@@ -827,6 +919,7 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
             cap_seconds,
             octree_depth,
             parts_only,
+            light,
         }) => bench::irradiance(&bench::IrradianceBench {
             scene,
             photons,
@@ -838,11 +931,13 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
             cap_seconds,
             octree_depth,
             parts_only,
+            light,
         }),
         Command::Bench(BenchCommand::Trace {
             scene,
             photons,
             repeats,
-        }) => bench::trace(scene.as_deref(), photons, repeats),
+            light,
+        }) => bench::trace(scene.as_deref(), photons, repeats, &light),
     }
 }

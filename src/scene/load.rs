@@ -696,6 +696,7 @@ fn finish(
         materials,
         textures: Vec::new(),
         lights,
+        sky: None,
         cameras,
         bounds,
         report,
