@@ -10,20 +10,35 @@
 //! same answer whatever thread asks. This module joins `scene` and `embree`; it computes
 //! no light.
 
-use crate::embree::{Device, EmbreeError, HitFilter, TriangleMesh, TriangleScene};
-use crate::scene::{AlphaMode, Scene, Texture, TextureRef};
+use crate::embree::{Device, EmbreeError, HitFilter, InstancedMesh, TriangleMesh, TriangleScene};
+use crate::scene::{AlphaMode, MeshView, Scene, Texture, TextureRef};
 use glam::Vec2;
 
-/// Builds the BVH of `scene`, with the alpha filter where some material lets light through.
+/// Builds the BVH of `scene` — its world mesh, and each instanced mesh once with its
+/// instances — with the alpha filter on meshes where some material lets light through.
 pub fn build(device: &Device, scene: &Scene) -> Result<TriangleScene, EmbreeError> {
+    let filter =
+        |mesh: MeshView| Coverage::of(scene, mesh).map(|c| Box::new(c) as Box<dyn HitFilter>);
+    let world = scene.world_mesh();
     TriangleScene::build(
         device,
         TriangleMesh {
-            positions: &scene.positions,
-            triangles: &scene.triangles,
-            filter: Coverage::of(scene).map(|c| Box::new(c) as Box<dyn HitFilter>),
+            positions: world.positions,
+            triangles: world.triangles,
+            filter: filter(world),
         },
-        Vec::new(),
+        scene
+            .instanced
+            .iter()
+            .map(|m| InstancedMesh {
+                mesh: TriangleMesh {
+                    positions: &m.positions,
+                    triangles: &m.triangles,
+                    filter: filter(m.view()),
+                },
+                transforms: &m.transforms,
+            })
+            .collect(),
     )
 }
 
@@ -52,8 +67,9 @@ struct Coverage {
 }
 
 impl Coverage {
-    fn of(scene: &Scene) -> Option<Coverage> {
-        if !scene.has_cutouts() {
+    fn of(scene: &Scene, mesh: MeshView) -> Option<Coverage> {
+        let cuts = |m: &u32| scene.materials[*m as usize].alpha_mode != AlphaMode::Opaque;
+        if !mesh.triangle_materials.iter().any(cuts) {
             return None;
         }
         let materials: Vec<CutoutMaterial> = scene
@@ -65,10 +81,10 @@ impl Coverage {
                 texture: m.base_color_texture,
             })
             .collect();
-        let mut index = Vec::with_capacity(scene.triangles.len());
+        let mut index = Vec::with_capacity(mesh.triangles.len());
         let mut triangles = Vec::new();
-        for (t, tri) in scene.triangles.iter().enumerate() {
-            let material = scene.triangle_materials[t];
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            let material = mesh.triangle_materials[t];
             let m = &materials[material as usize];
             if m.mode == AlphaMode::Opaque {
                 index.push(u32::MAX);
@@ -76,12 +92,11 @@ impl Coverage {
             }
             let set = m.texture.map_or(0, |r| usize::from(r.texcoord.min(1)));
             let texcoords = tri.map(|v| {
-                scene
-                    .texcoords
+                mesh.texcoords
                     .get(v as usize)
                     .map_or(Vec2::ZERO, |uv| uv[set])
             });
-            let alpha = tri.map(|v| scene.colors.get(v as usize).map_or(1.0, |c| c.w));
+            let alpha = tri.map(|v| mesh.colors.get(v as usize).map_or(1.0, |c| c.w));
             index.push(triangles.len() as u32);
             triangles.push(CutoutTriangle {
                 material,

@@ -3,7 +3,7 @@
 use super::progress;
 use super::{Failure, LoadFlags};
 use detp::embree::{Device, TriangleScene};
-use detp::generate::{cornell, room, tree};
+use detp::generate::{cornell, forest, room, tree};
 use detp::photon::{trace_photons, write_ray_file, RayFileHeader, TraceSettings, Tracer};
 use detp::scene::{self, AlphaMode, LightKind, LoadOptions, Projection, Scene, NO_LIGHT_ADVICE};
 use std::path::Path;
@@ -42,11 +42,33 @@ pub fn info(path: &Path, flags: &LoadFlags) -> Result<(), Failure> {
     let o = scene.origin;
     let half = 0.5 * (scene.bounds.max - scene.bounds.min).as_dvec3();
     println!("scene      {}", path.display());
-    println!(
-        "triangles  {} ({} vertices)",
-        scene.triangles.len(),
-        scene.positions.len()
-    );
+    if scene.instanced.is_empty() {
+        println!(
+            "triangles  {} ({} vertices)",
+            scene.triangles.len(),
+            scene.positions.len()
+        );
+    } else {
+        let unique: usize = scene.instanced.iter().map(|m| m.triangles.len()).sum();
+        let instances: usize = scene.instanced.iter().map(|m| m.transforms.len()).sum();
+        println!(
+            "triangles  {} placed: {} in the world mesh ({} vertices) and {} instances of {} \
+             meshes, {unique} unique triangles stored once",
+            scene.triangle_count(),
+            scene.triangles.len(),
+            scene.positions.len(),
+            instances,
+            scene.instanced.len(),
+        );
+        for m in &scene.instanced {
+            println!(
+                "  {:<24} {} triangles × {} instances",
+                m.name,
+                m.triangles.len(),
+                m.transforms.len()
+            );
+        }
+    }
     if scene.bounds.is_empty() {
         println!("bounds     empty");
     } else {
@@ -65,6 +87,11 @@ pub fn info(path: &Path, flags: &LoadFlags) -> Result<(), Failure> {
     let mut per_material = vec![0usize; scene.materials.len()];
     for &m in &scene.triangle_materials {
         per_material[m as usize] += 1;
+    }
+    for mesh in &scene.instanced {
+        for &m in &mesh.triangle_materials {
+            per_material[m as usize] += mesh.transforms.len();
+        }
     }
     println!(
         "materials  {} used of {}",
@@ -136,9 +163,7 @@ pub fn info(path: &Path, flags: &LoadFlags) -> Result<(), Failure> {
             rgb(power)
         );
     }
-    let emissive: Vec<u32> = (0..scene.triangles.len() as u32)
-        .filter(|&t| scene.material_of(t).is_emissive())
-        .collect();
+    let emissive = scene.emissive_triangles();
     let emissive_power: glam::Vec3 = emissive
         .iter()
         .map(|&t| scene.triangle_emitted_power(t))
@@ -271,6 +296,35 @@ pub fn scene_tree(triangles: u64, seed: u64, out: &Path) -> Result<(), Failure> 
     doc.write(out)
         .map_err(|e| Failure::Input(format!("{}: cannot write ({e})", out.display())))?;
     println!("wrote {} ({triangles} triangles)", out.display());
+    Ok(())
+}
+
+pub fn scene_forest(settings: &forest::ForestSettings, out: &Path) -> Result<(), Failure> {
+    let doc = forest::forest_scene(settings).ok_or_else(|| {
+        Failure::Input(format!(
+            "--triangles-per-tree {}: a tree needs at least {} triangles",
+            settings.triangles_per_tree,
+            tree::MIN_TRIANGLES - 2
+        ))
+    })?;
+    doc.write(out)
+        .map_err(|e| Failure::Input(format!("{}: cannot write ({e})", out.display())))?;
+    let per_tree: usize = doc.meshes[1..].iter().map(|m| m.indices.len() / 3).sum();
+    let per_tree = if settings.baked {
+        per_tree / settings.trees.max(1)
+    } else {
+        per_tree
+    };
+    println!(
+        "wrote {} ({} trees of {per_tree} triangles{})",
+        out.display(),
+        settings.trees,
+        if settings.baked {
+            ", baked"
+        } else {
+            ", instanced"
+        }
+    );
     Ok(())
 }
 

@@ -100,17 +100,38 @@ pub struct IrradianceArgs {
 /// index entry, irradiance and error).
 const BYTES_PER_REFINED_VERTEX: f64 = 160.0;
 
-/// The scene with triangles cut to edges of at most `length` (after a memory check), or
-/// None when no refinement is asked for.
-pub fn refine(
+/// The mesh whose vertices carry values, when it is not the scene itself: the scene with
+/// its instances copied into the world mesh (when `per_vertex` and it has instances: each
+/// instance's vertices get their own light) and triangles cut to edges of at most `length`
+/// (when asked), after memory checks; None when neither applies.
+pub fn vertex_mesh(
     scene: &detp::scene::Scene,
     scene_path: &Path,
     length: Option<Radius>,
     memory_limit: u64,
+    per_vertex: bool,
 ) -> Result<Option<detp::scene::Scene>, Failure> {
-    let Some(length) = length else {
-        return Ok(None);
+    let baked = if per_vertex && !scene.instanced.is_empty() {
+        let vertices: usize = scene.positions.len()
+            + scene
+                .instanced
+                .iter()
+                .map(|m| m.positions.len() * m.transforms.len())
+                .sum::<usize>();
+        check_memory(
+            &format!("values at the {vertices} vertices of every instance"),
+            vertices as f64 * BYTES_PER_REFINED_VERTEX,
+            memory_limit,
+            "use --samples or --points (or render --at-pixels), which need no copy per instance",
+        )?;
+        Some(scene.baked())
+    } else {
+        None
     };
+    let Some(length) = length else {
+        return Ok(baked);
+    };
+    let scene = baked.as_ref().unwrap_or(scene);
     let metres = match length {
         Radius::Absolute(m) => m,
         Radius::Relative(f) => f * scene.bounds.diagonal(),
@@ -162,11 +183,12 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
     phases.lap("load_seconds");
     // Photons are traced in the scene as loaded; a refined copy only supplies the points
     // and the mesh the lit glTF carries.
-    let refined = refine(
+    let refined = vertex_mesh(
         &scene,
         &args.scene,
         args.refine,
         args.estimation.memory_limit,
+        matches!(args.points, PointSource::Vertices),
     )?;
     let mesh = refined.as_ref().unwrap_or(&scene);
     let pts = args.points.load(mesh, args.estimation.seed)?;

@@ -113,6 +113,25 @@ enum SceneCommand {
         #[arg(long, value_name = "FILE")]
         out: PathBuf,
     },
+    /// A forest: one tree of the tree scene's kind placed many times on a ground plane,
+    /// as glTF instancing (one mesh, a node per tree) or, with --baked, a copy per tree.
+    Forest {
+        /// Number of trees, on a jittered grid 6 m apart.
+        #[arg(long, default_value = "100", value_parser = parse_count)]
+        trees: u64,
+        /// Triangles of one tree (bark and leaves; at least 12).
+        #[arg(long, default_value = "10000", value_parser = parse_count)]
+        triangles_per_tree: u64,
+        /// Random seed for the tree and the placements.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Copy every tree's triangles (the baked twin) instead of instancing one mesh.
+        #[arg(long)]
+        baked: bool,
+        /// Output file: .glb, or .gltf with the buffer embedded.
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+    },
     /// The Cornell box from Cornell's published measured data, in metres.
     Cornell {
         /// Output file: .glb, or .gltf with the buffer embedded.
@@ -906,6 +925,21 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
             seed,
             out,
         }) => commands::scene_tree(triangles, seed, &out),
+        Command::Scene(SceneCommand::Forest {
+            trees,
+            triangles_per_tree,
+            seed,
+            baked,
+            out,
+        }) => commands::scene_forest(
+            &detp::generate::forest::ForestSettings {
+                trees: trees as usize,
+                triangles_per_tree: triangles_per_tree as usize,
+                seed,
+                baked,
+            },
+            &out,
+        ),
         Command::Scene(SceneCommand::Cornell { out }) => commands::scene_cornell(&out),
         Command::Scene(SceneCommand::Room { out }) => commands::scene_room(&out),
         Command::Bench(BenchCommand::Irradiance {

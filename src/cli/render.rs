@@ -115,11 +115,12 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
     let bvh = build_bvh(&scene)?;
     // Vertex values come from the refined mesh when asked, so primary rays must find its
     // triangles; photons are traced in the scene itself either way.
-    let refined = super::irradiance::refine(
+    let refined = super::irradiance::vertex_mesh(
         &scene,
         &args.scene,
         args.refine,
         args.estimation.memory_limit,
+        !args.at_pixels,
     )?;
     let mesh = refined.as_ref().unwrap_or(&scene);
     let mesh_bvh = match &refined {

@@ -13,7 +13,7 @@ use crate::scene::Scene;
 pub fn segments_per_photon(scene: &Scene, max_bounces: u8) -> f64 {
     let (mut area, mut weighted) = (0.0f64, 0.0f64);
     let texture_means: Vec<glam::Vec4> = scene.textures.iter().map(|t| t.mean()).collect();
-    for t in 0..scene.triangles.len() as u32 {
+    for t in 0..scene.triangle_count() as u32 {
         let a = f64::from(scene.triangle_area_normal(t).0);
         area += a;
         let material = scene.material_of(t);

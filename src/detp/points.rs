@@ -99,9 +99,9 @@ pub fn vertices(scene: &Scene) -> Points {
 /// `n` points uniformly distributed over the scene's surface area, with the interpolated
 /// shading normal; the same seed gives the same points.
 pub fn samples(scene: &Scene, n: usize, seed: u64) -> Points {
-    let mut cdf = Vec::with_capacity(scene.triangles.len());
+    let mut cdf = Vec::with_capacity(scene.triangle_count());
     let mut total = 0.0f64;
-    for t in 0..scene.triangles.len() as u32 {
+    for t in 0..scene.triangle_count() as u32 {
         total += f64::from(scene.triangle_area_normal(t).0);
         cdf.push(total);
     }
@@ -113,8 +113,7 @@ pub fn samples(scene: &Scene, n: usize, seed: u64) -> Points {
         let mut rng = PhotonRng::for_photon(seed ^ 0x5A4D_504C_4553, i);
         let u = rng.uniform_f64() * total;
         let t = cdf.partition_point(|&c| c <= u).min(cdf.len() - 1);
-        let tri = scene.triangles[t];
-        let [a, b, c] = tri.map(|k| scene.positions[k as usize]);
+        let [a, b, c] = scene.triangle_vertices(t as u32);
         let su = rng.uniform().sqrt();
         let v = rng.uniform();
         let (w0, w1, w2) = (1.0 - su, su * (1.0 - v), su * v);

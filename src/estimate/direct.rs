@@ -70,7 +70,7 @@ impl AreaEmitters {
         let mut triangles = Vec::new();
         let mut cdf = Vec::new();
         let mut total = 0.0;
-        for t in 0..scene.triangles.len() as u32 {
+        for t in scene.emissive_triangles() {
             let weight = scene.triangle_emitted_power(t).as_dvec3().element_sum();
             if weight > 0.0 {
                 total += weight;

@@ -288,7 +288,7 @@ pub struct AutoRadius {
 /// at the measured landing density (landings per photon over the surface area, sides
 /// that can receive light counted: double-sided surfaces twice).
 pub fn auto_radius(scene: &Scene, photons: u64, landings_per_photon: f64) -> AutoRadius {
-    let area: f64 = (0..scene.triangles.len() as u32)
+    let area: f64 = (0..scene.triangle_count() as u32)
         .map(|t| {
             let sides = if scene.material_of(t).double_sided {
                 2.0

@@ -75,6 +75,18 @@ pub struct GltfDocument {
     pub cameras: Vec<CameraData>,
     /// Free text for `asset.extras` (where the scene came from).
     pub source_note: String,
+    /// Meshes placed by nodes of their own, each placement one node whose children place
+    /// the listed meshes: glTF instancing. A mesh any placement lists gets no node of its
+    /// own.
+    pub placements: Vec<Placement>,
+}
+
+/// One node placing `meshes` with a translation, rotation and uniform scale.
+pub struct Placement {
+    pub meshes: Vec<usize>,
+    pub translation: Vec3,
+    pub rotation: Quat,
+    pub scale: f32,
 }
 
 /// Rotation taking glTF's local −Z (and +Y, when given) to the wanted axes.
@@ -179,9 +191,27 @@ impl GltfDocument {
                 v
             })
             .collect();
+        let placed: std::collections::HashSet<usize> = self
+            .placements
+            .iter()
+            .flat_map(|p| p.meshes.iter().copied())
+            .collect();
         let mut nodes: Vec<Value> = (0..self.meshes.len())
+            .filter(|i| !placed.contains(i))
             .map(|i| json!({"name": self.meshes[i].name, "mesh": i}))
             .collect();
+        let mut children_nodes = Vec::new();
+        for (k, placement) in self.placements.iter().enumerate() {
+            let first = children_nodes.len();
+            for &m in &placement.meshes {
+                children_nodes.push(json!({"name": self.meshes[m].name, "mesh": m}));
+            }
+            nodes.push(json!({"name": format!("placement {k}"),
+                "translation": placement.translation.to_array(),
+                "rotation": placement.rotation.to_array(),
+                "scale": [placement.scale, placement.scale, placement.scale],
+                "children": (first..children_nodes.len()).map(|c| json!({"child": c})).collect::<Vec<_>>()}));
+        }
         let mut lights = Vec::new();
         for (i, light) in self.lights.iter().enumerate() {
             let mut l = json!({"name": light.name, "color": light.color.to_array(), "intensity": light.intensity});
@@ -226,6 +256,22 @@ impl GltfDocument {
             bin.push(0);
         }
         let mut roots: Vec<usize> = (0..nodes.len()).collect();
+        // Placement children go after every root, their indices fixed up now.
+        let child_base = nodes.len();
+        for node in &mut nodes {
+            if let Some(children) = node.get_mut("children") {
+                let fixed: Vec<Value> = children
+                    .as_array()
+                    .map(|c| {
+                        c.iter()
+                            .map(|c| json!(child_base + c["child"].as_u64().unwrap_or(0) as usize))
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                *children = json!(fixed);
+            }
+        }
+        nodes.extend(children_nodes);
         if self.origin != DVec3::ZERO {
             nodes.push(json!({"name": "scene frame", "translation": self.origin.to_array(), "children": roots}));
             roots = vec![nodes.len() - 1];

@@ -62,7 +62,7 @@ impl EmitterTable {
                 grids.push(None);
             }
         }
-        for t in 0..scene.triangles.len() as u32 {
+        for t in scene.emissive_triangles() {
             let p = scene.triangle_emitted_power(t);
             if p.max_element() > 0.0 {
                 emitters.push(Emitter::Triangle(t));

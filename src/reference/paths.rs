@@ -38,7 +38,7 @@ impl AreaLights {
         let mut triangles = Vec::new();
         let mut cdf = Vec::new();
         let mut total = 0.0;
-        for t in 0..scene.triangles.len() as u32 {
+        for t in scene.emissive_triangles() {
             if scene.material_of(t).is_emissive() {
                 total += f64::from(scene.triangle_area_normal(t).0);
                 triangles.push(t);

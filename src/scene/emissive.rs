@@ -43,11 +43,12 @@ fn fold(a: f32, b: f32) -> (f32, f32) {
 
 fn cells_per_side(scene: &Scene, triangle: u32, texture: &TextureRef) -> u32 {
     let image = &scene.textures[texture.texture as usize];
-    if scene.texcoords.is_empty() {
+    let at = scene.locate(triangle);
+    if at.mesh.texcoords.is_empty() {
         return MIN_CELLS_PER_SIDE;
     }
-    let [a, b, c] = scene.triangles[triangle as usize]
-        .map(|i| scene.texcoords[i as usize][usize::from(texture.texcoord.min(1))]);
+    let [a, b, c] = at.mesh.triangles[at.primitive]
+        .map(|i| at.mesh.texcoords[i as usize][usize::from(texture.texcoord.min(1))]);
     let map = |p: Vec2| texture.transform.map_or(p, |t| t.apply(p));
     let (a, b, c) = (map(a), map(b), map(c));
     let uv_area = 0.5 * (b - a).perp_dot(c - a).abs();

@@ -9,10 +9,11 @@
 use super::buffers::load_buffers;
 use super::images::{read_materials, MaterialSet};
 use super::{
-    AlphaMode, Camera, Light, LightKind, LoadReport, Material, Projection, Scene, SceneError,
+    AlphaMode, Camera, InstancedMesh, Light, LightKind, LoadReport, Material, Projection, Scene,
+    SceneError,
 };
 use crate::geom::Aabb;
-use glam::{DMat3, DMat4, DVec3, Vec2, Vec3, Vec4};
+use glam::{Affine3A, DMat3, DMat4, DVec3, Vec2, Vec3, Vec4};
 use gltf::accessor::{DataType, Dimensions};
 use gltf::mesh::Mode;
 use std::path::Path;
@@ -37,6 +38,39 @@ struct Gathered {
     has_colors: bool,
     triangles: Vec<[u32; 3]>,
     triangle_materials: Vec<u32>,
+}
+
+impl Gathered {
+    fn new() -> Gathered {
+        Gathered {
+            positions: Vec::new(),
+            normals: Vec::new(),
+            texcoords: Vec::new(),
+            colors: Vec::new(),
+            has_texcoords: false,
+            has_colors: false,
+            triangles: Vec::new(),
+            triangle_materials: Vec::new(),
+        }
+    }
+}
+
+/// How many nodes of `scene`'s tree place each mesh (a node reached twice counts once:
+/// the walk refuses such files anyway).
+fn mesh_uses(document: &gltf::Document, scene: &gltf::Scene) -> Vec<u32> {
+    let mut uses = vec![0u32; document.meshes().len()];
+    let mut seen = vec![false; document.nodes().len()];
+    let mut stack: Vec<gltf::Node> = scene.nodes().collect();
+    while let Some(node) = stack.pop() {
+        if std::mem::replace(&mut seen[node.index()], true) {
+            continue;
+        }
+        if let Some(mesh) = node.mesh() {
+            uses[mesh.index()] += 1;
+        }
+        stack.extend(node.children());
+    }
+    uses
 }
 
 /// Loads a glTF scene for light transport.
@@ -83,16 +117,10 @@ pub fn load_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Sc
         .or_else(|| document.scenes().next())
         .ok_or_else(|| SceneError::new(path, "the file defines no scene"))?;
 
-    let mut gathered = Gathered {
-        positions: Vec::new(),
-        normals: Vec::new(),
-        texcoords: Vec::new(),
-        colors: Vec::new(),
-        has_texcoords: false,
-        has_colors: false,
-        triangles: Vec::new(),
-        triangle_materials: Vec::new(),
-    };
+    let mut gathered = Gathered::new();
+    // A mesh that several nodes place is gathered once, in its own frame, and instanced.
+    let uses = mesh_uses(&document, &scene);
+    let mut placed: std::collections::BTreeMap<usize, Placed> = Default::default();
     let mut lights = Vec::new();
     let mut cameras = Vec::new();
     let mut stack: Vec<(gltf::Node, DMat4)> = scene.nodes().map(|n| (n, DMat4::IDENTITY)).collect();
@@ -114,16 +142,48 @@ pub fn load_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Sc
             continue;
         }
         if let Some(mesh) = node.mesh() {
-            for primitive in mesh.primitives() {
-                gather_primitive(
-                    path,
-                    &primitive,
-                    &world,
-                    &buffers,
-                    default_material,
-                    &mut gathered,
-                    &mut report,
-                )?;
+            // Mirroring nodes are baked: their winding flips, which an instance cannot.
+            let instance = uses[mesh.index()] > 1 && DMat3::from_mat4(world).determinant() > 0.0;
+            if instance && !placed.contains_key(&mesh.index()) {
+                let mut own = Gathered::new();
+                for primitive in mesh.primitives() {
+                    gather_primitive(
+                        path,
+                        &primitive,
+                        &DMat4::IDENTITY,
+                        &buffers,
+                        default_material,
+                        &mut own,
+                        &mut report,
+                    )?;
+                }
+                let name = mesh
+                    .name()
+                    .map_or_else(|| format!("mesh {}", mesh.index()), String::from);
+                placed.insert(
+                    mesh.index(),
+                    Placed {
+                        name,
+                        mesh: own,
+                        worlds: Vec::new(),
+                    },
+                );
+            }
+            match placed.get_mut(&mesh.index()) {
+                Some(p) if instance => p.worlds.push(world),
+                _ => {
+                    for primitive in mesh.primitives() {
+                        gather_primitive(
+                            path,
+                            &primitive,
+                            &world,
+                            &buffers,
+                            default_material,
+                            &mut gathered,
+                            &mut report,
+                        )?;
+                    }
+                }
             }
         }
         if let Some(light) = node.light() {
@@ -138,7 +198,8 @@ pub fn load_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Sc
         }
         stack.extend(node.children().map(|c| (c, world)));
     }
-    let mut scene = finish(path, gathered, materials, lights, cameras, report);
+    let placed = placed.into_values().collect();
+    let mut scene = finish(path, gathered, placed, materials, lights, cameras, report);
     scene.textures = textures;
     Ok(scene)
 }
@@ -567,15 +628,18 @@ fn assemble_triangles(mode: Mode, v: &[u32]) -> Vec<[u32; 3]> {
     }
 }
 
-/// Drops bad triangles, compacts the vertices, chooses the frame and converts to f32.
-fn finish(
-    path: &Path,
-    gathered: Gathered,
-    materials: Vec<Material>,
-    lights: Vec<(Light, DMat4)>,
-    mut cameras: Vec<(Camera, DMat4)>,
-    mut report: LoadReport,
-) -> Scene {
+/// A gathered mesh with its bad triangles dropped and its vertices compacted, still in
+/// f64 in the frame it was gathered in.
+struct Compact {
+    positions: Vec<DVec3>,
+    normals: Vec<Option<DVec3>>,
+    texcoords: Vec<[Vec2; 2]>,
+    colors: Vec<Vec4>,
+    triangles: Vec<[u32; 3]>,
+    triangle_materials: Vec<u32>,
+}
+
+fn compact(gathered: Gathered, report: &mut LoadReport) -> Compact {
     let Gathered {
         positions,
         normals,
@@ -607,9 +671,6 @@ fn finish(
         }
         kept.push(t);
     }
-
-    let mut world_bounds_min = DVec3::splat(f64::INFINITY);
-    let mut world_bounds_max = DVec3::splat(f64::NEG_INFINITY);
     let mut remap = vec![u32::MAX; positions.len()];
     let mut used = Vec::new();
     for &t in &kept {
@@ -617,43 +678,122 @@ fn finish(
             if remap[i as usize] == u32::MAX {
                 remap[i as usize] = used.len() as u32;
                 used.push(i);
-                world_bounds_min = world_bounds_min.min(positions[i as usize]);
-                world_bounds_max = world_bounds_max.max(positions[i as usize]);
             }
         }
     }
-    let origin = if used.is_empty() {
-        DVec3::ZERO
-    } else {
-        0.5 * (world_bounds_min + world_bounds_max)
-    };
-    let new_positions: Vec<Vec3> = used
-        .iter()
-        .map(|&i| (positions[i as usize] - origin).as_vec3())
-        .collect();
-    let new_triangles: Vec<[u32; 3]> = kept
-        .iter()
-        .map(|&t| triangles[t].map(|i| remap[i as usize]))
-        .collect();
-    let new_materials: Vec<u32> = kept.iter().map(|&t| triangle_materials[t]).collect();
+    Compact {
+        positions: used.iter().map(|&i| positions[i as usize]).collect(),
+        normals: used.iter().map(|&i| normals[i as usize]).collect(),
+        texcoords: if has_texcoords {
+            used.iter().map(|&i| texcoords[i as usize]).collect()
+        } else {
+            Vec::new()
+        },
+        colors: if has_colors {
+            used.iter().map(|&i| colors[i as usize]).collect()
+        } else {
+            Vec::new()
+        },
+        triangles: kept
+            .iter()
+            .map(|&t| triangles[t].map(|i| remap[i as usize]))
+            .collect(),
+        triangle_materials: kept.iter().map(|&t| triangle_materials[t]).collect(),
+    }
+}
 
-    // Area-weighted geometric normals, for vertices without a usable shading normal.
-    let mut geometric = vec![Vec3::ZERO; new_positions.len()];
-    for tri in &new_triangles {
-        let [a, b, c] = tri.map(|i| new_positions[i as usize]);
+/// A compacted mesh's positions relative to `offset` in f32, and a unit normal for every
+/// vertex: the file's, or the area-weighted geometric normal where it gave none usable.
+fn to_f32(mesh: &Compact, offset: DVec3, report: &mut LoadReport) -> (Vec<Vec3>, Vec<Vec3>) {
+    let positions: Vec<Vec3> = mesh
+        .positions
+        .iter()
+        .map(|&p| (p - offset).as_vec3())
+        .collect();
+    let mut geometric = vec![Vec3::ZERO; positions.len()];
+    for tri in &mesh.triangles {
+        let [a, b, c] = tri.map(|i| positions[i as usize]);
         let weighted = (b - a).cross(c - a);
         for &i in tri {
             geometric[i as usize] += weighted;
         }
     }
-    let new_normals = used
+    let normals = mesh
+        .normals
         .iter()
         .zip(&geometric)
-        .map(|(&i, g)| match normals[i as usize] {
+        .map(|(n, g)| match n {
             Some(n) => n.as_vec3(),
             None => {
                 report.replaced_normals += 1;
                 g.normalize_or(Vec3::Y)
+            }
+        })
+        .collect();
+    (positions, normals)
+}
+
+/// A mesh that several nodes place, gathered once in its own frame, with the world
+/// matrices of its nodes.
+struct Placed {
+    name: String,
+    mesh: Gathered,
+    worlds: Vec<DMat4>,
+}
+
+/// Drops bad triangles, compacts the vertices, chooses the frame (the centre of all
+/// geometry's world bounds, instances included) and converts to f32.
+fn finish(
+    path: &Path,
+    gathered: Gathered,
+    placed: Vec<Placed>,
+    materials: Vec<Material>,
+    lights: Vec<(Light, DMat4)>,
+    mut cameras: Vec<(Camera, DMat4)>,
+    mut report: LoadReport,
+) -> Scene {
+    let world = compact(gathered, &mut report);
+    let placed: Vec<(String, Compact, Vec<DMat4>)> = placed
+        .into_iter()
+        .map(|p| (p.name, compact(p.mesh, &mut report), p.worlds))
+        .filter(|(_, mesh, _)| !mesh.triangles.is_empty())
+        .collect();
+    let mut low = DVec3::splat(f64::INFINITY);
+    let mut high = DVec3::splat(f64::NEG_INFINITY);
+    for &p in &world.positions {
+        (low, high) = (low.min(p), high.max(p));
+    }
+    for (_, mesh, worlds) in &placed {
+        for matrix in worlds {
+            for &p in &mesh.positions {
+                let q = matrix.transform_point3(p);
+                (low, high) = (low.min(q), high.max(q));
+            }
+        }
+    }
+    let origin = if low.x <= high.x {
+        0.5 * (low + high)
+    } else {
+        DVec3::ZERO
+    };
+    let (positions, normals) = to_f32(&world, origin, &mut report);
+    let to_frame = DMat4::from_translation(-origin);
+    let instanced: Vec<InstancedMesh> = placed
+        .into_iter()
+        .map(|(name, mesh, worlds)| {
+            let (positions, normals) = to_f32(&mesh, DVec3::ZERO, &mut report);
+            InstancedMesh {
+                name,
+                positions,
+                normals,
+                texcoords: mesh.texcoords,
+                colors: mesh.colors,
+                triangles: mesh.triangles,
+                triangle_materials: mesh.triangle_materials,
+                transforms: worlds
+                    .iter()
+                    .map(|w| Affine3A::from_mat4((to_frame * *w).as_mat4()))
+                    .collect(),
             }
         })
         .collect();
@@ -675,25 +815,25 @@ fn finish(
             camera
         })
         .collect();
-    let bounds = Aabb::from_points(&new_positions);
+    let mut bounds = Aabb::from_points(&positions);
+    for mesh in &instanced {
+        for t in &mesh.transforms {
+            for &p in &mesh.positions {
+                bounds = bounds.grown(t.transform_point3(p));
+            }
+        }
+    }
     Scene {
         source: path.to_path_buf(),
         origin,
-        positions: new_positions,
-        normals: new_normals,
-        triangles: new_triangles,
-        texcoords: if has_texcoords {
-            used.iter().map(|&i| texcoords[i as usize]).collect()
-        } else {
-            Vec::new()
-        },
-        colors: if has_colors {
-            used.iter().map(|&i| colors[i as usize]).collect()
-        } else {
-            Vec::new()
-        },
-        triangle_materials: new_materials,
+        positions,
+        normals,
+        triangles: world.triangles,
+        texcoords: world.texcoords,
+        colors: world.colors,
+        triangle_materials: world.triangle_materials,
         materials,
+        instanced,
         textures: Vec::new(),
         lights,
         sky: None,

@@ -13,11 +13,13 @@
 mod buffers;
 mod emissive;
 mod images;
+mod instances;
 mod load;
 mod refine;
 mod texture;
 
 pub use emissive::CellGrid;
+pub use instances::{InstancedMesh, Located, MeshView};
 pub use load::{load, load_bytes, LoadOptions};
 pub use texture::{Texture, TextureRef, UvTransform, Wrap};
 
@@ -201,6 +203,9 @@ pub struct Scene {
     /// Index into `materials` per triangle.
     pub triangle_materials: Vec<u32>,
     pub materials: Vec<Material>,
+    /// Meshes stored once and placed by several instances (their triangles follow the
+    /// world mesh's in the id space; see `instances`).
+    pub instanced: Vec<InstancedMesh>,
     /// Decoded images the materials refer to, each once however many materials use it.
     pub textures: Vec<Texture>,
     pub lights: Vec<Light>,
@@ -230,12 +235,21 @@ impl Scene {
         }
     }
 
+    #[inline]
     pub fn material_of(&self, triangle: u32) -> &Material {
-        &self.materials[self.triangle_materials[triangle as usize] as usize]
+        if (triangle as usize) < self.triangles.len() {
+            return &self.materials[self.triangle_materials[triangle as usize] as usize];
+        }
+        &self.materials[self.locate(triangle).material() as usize]
     }
 
+    /// A triangle's corners in the scene frame.
+    #[inline]
     pub fn triangle_vertices(&self, triangle: u32) -> [Vec3; 3] {
-        self.triangles[triangle as usize].map(|i| self.positions[i as usize])
+        if (triangle as usize) < self.triangles.len() {
+            return self.triangles[triangle as usize].map(|i| self.positions[i as usize]);
+        }
+        self.locate(triangle).vertices()
     }
 
     /// Area and unit geometric normal (from the winding) of a triangle.
@@ -249,7 +263,7 @@ impl Scene {
     /// The shading normal at barycentric `weights` (of v0, v1, v2) of a triangle: its
     /// vertex normals interpolated and normalised, the geometric normal where they cancel.
     pub fn shading_normal(&self, triangle: u32, weights: Vec3) -> Vec3 {
-        let [a, b, c] = self.triangles[triangle as usize].map(|v| self.normals[v as usize]);
+        let [a, b, c] = self.locate(triangle).normals();
         (a * weights.x + b * weights.y + c * weights.z)
             .normalize_or(self.triangle_area_normal(triangle).1)
     }
@@ -317,7 +331,9 @@ impl Scene {
     /// Total emitted power of all lights, emissive triangles and the sky (W, RGB).
     pub fn total_power(&self) -> Vec3 {
         let punctual: Vec3 = self.lights.iter().map(|l| self.light_power(l)).sum();
-        let emissive: Vec3 = (0..self.triangles.len() as u32)
+        let emissive: Vec3 = self
+            .emissive_triangles()
+            .into_iter()
             .map(|t| self.triangle_emitted_power(t))
             .sum();
         punctual + emissive + self.sky_power()
@@ -383,6 +399,28 @@ impl Scene {
         }
         for c in &self.colors {
             floats(&mut h, &c.to_array());
+        }
+        for m in &self.instanced {
+            for p in &m.positions {
+                floats(&mut h, &p.to_array());
+            }
+            for t in &m.triangles {
+                for i in t {
+                    h.update(&i.to_le_bytes());
+                }
+            }
+            for i in &m.triangle_materials {
+                h.update(&i.to_le_bytes());
+            }
+            for uv in &m.texcoords {
+                floats(&mut h, &[uv[0].x, uv[0].y, uv[1].x, uv[1].y]);
+            }
+            for c in &m.colors {
+                floats(&mut h, &c.to_array());
+            }
+            for t in &m.transforms {
+                floats(&mut h, &t.to_cols_array());
+            }
         }
         for l in &self.lights {
             let (kind, a, b) = match l.kind {

@@ -197,11 +197,12 @@ impl Scene {
     /// Texture coordinates of set `set` at barycentric (`u`, `v`) of a triangle (weights of
     /// its second and third vertex, as Embree reports them).
     fn texcoord_at(&self, triangle: u32, set: u8, u: f32, v: f32) -> Vec2 {
-        if self.texcoords.is_empty() {
+        let at = self.locate(triangle);
+        if at.mesh.texcoords.is_empty() {
             return Vec2::ZERO;
         }
-        let [a, b, c] = self.triangles[triangle as usize]
-            .map(|i| self.texcoords[i as usize][usize::from(set.min(1))]);
+        let [a, b, c] = at.mesh.triangles[at.primitive]
+            .map(|i| at.mesh.texcoords[i as usize][usize::from(set.min(1))]);
         a * (1.0 - u - v) + b * u + c * v
     }
 
@@ -212,10 +213,11 @@ impl Scene {
     }
 
     fn vertex_colour_at(&self, triangle: u32, u: f32, v: f32) -> Vec4 {
-        if self.colors.is_empty() {
+        let at = self.locate(triangle);
+        if at.mesh.colors.is_empty() {
             return Vec4::ONE;
         }
-        let [a, b, c] = self.triangles[triangle as usize].map(|i| self.colors[i as usize]);
+        let [a, b, c] = at.mesh.triangles[at.primitive].map(|i| at.mesh.colors[i as usize]);
         a * (1.0 - u - v) + b * u + c * v
     }
 
@@ -234,7 +236,10 @@ impl Scene {
     #[inline]
     pub fn albedo_at(&self, triangle: u32, u: f32, v: f32) -> Vec3 {
         let material = self.material_of(triangle);
-        if material.base_color_texture.is_none() && self.colors.is_empty() {
+        if material.base_color_texture.is_none()
+            && self.colors.is_empty()
+            && self.instanced.iter().all(|m| m.colors.is_empty())
+        {
             return material.albedo;
         }
         self.base_colour_at(triangle, u, v)
@@ -281,7 +286,8 @@ impl Scene {
 
     fn uses_material(&self, test: impl Fn(&super::Material) -> bool) -> bool {
         let mut used = vec![false; self.materials.len()];
-        for &m in &self.triangle_materials {
+        let instanced = self.instanced.iter().flat_map(|m| &m.triangle_materials);
+        for &m in self.triangle_materials.iter().chain(instanced) {
             used[m as usize] = true;
         }
         self.materials
