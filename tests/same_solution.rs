@@ -189,7 +189,9 @@ fn streaming_disc_embree_equals_stored_rays_at_any_thread_count() {
         let (rays, _) = trace_subset(&tracer, &settings, subset, min_depth, &|_| {});
         if min_depth == 0 {
             // Batch 3 of 16 is what splitting the whole run's rays gives.
-            assert!(detp::detp::batches::split(&all_rays, 0)[3] == rays);
+            assert!(
+                detp::detp::batches::split(&all_rays, 0, detp::detp::batches::BATCHES)[3] == rays
+            );
         } else {
             assert!(rays.iter().all(|s| s.depth >= 1) && !rays.is_empty());
         }

@@ -339,7 +339,7 @@ fn run_job(job: &Job, folder: &Path, memory_limit: u64) -> Result<(), Failure> {
     }
     let start = Instant::now();
     let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        execute(cli.command, memory_limit)
+        execute(cli.command, memory_limit, &line)
     }))
     .unwrap_or_else(|_| Err(Failure::Internal("the job panicked".into())));
     outcome?;

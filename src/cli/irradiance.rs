@@ -1,10 +1,12 @@
 //! `detp irradiance`: irradiance at points by a DETP method or the photon map, written as
-//! CSV, with optional run statistics as JSON.
+//! CSV, with optional run statistics as JSON. Also the estimate step `render` shares: the
+//! whole run, one shard of it (writing its partial file), or the merge of all shards.
 
 use super::commands::{build_bvh, load_scene};
 use super::{check_memory, progress, Failure};
 use detp::detp::points::{self, Points, Radius};
-use detp::estimate::{Estimate, Options, PhaseClock};
+use detp::estimate::partial::{job_digest, write_partial_file, PartialFile};
+use detp::estimate::{Estimate, Options, PhaseClock, Shard};
 use glam::DVec3;
 use serde_json::json;
 use std::fmt::Write as _;
@@ -84,7 +86,34 @@ impl Output {
     }
 }
 
+/// How a run gets its estimate.
+pub enum Sharding {
+    /// Computed here, all of it.
+    Whole,
+    /// Shard `shard` of it, its part written to `partial`; `command` is the job's command
+    /// line for the merge to rerun.
+    Shard {
+        shard: Shard,
+        partial: PathBuf,
+        command: Vec<String>,
+    },
+    /// Combined from the parts of every shard.
+    Merge(Merged),
+}
+
+/// The parts of a job, checked complete (one per shard, one job) by `detp merge`.
+pub struct Merged {
+    pub parts: Vec<(PathBuf, PartialFile)>,
+}
+
+/// What the estimate step gave: the estimate, or (for a shard) its part's statistics.
+pub enum Estimated {
+    Whole(Estimate),
+    Part(serde_json::Map<String, serde_json::Value>),
+}
+
 pub struct IrradianceArgs {
+    pub sharding: Sharding,
     pub scene: PathBuf,
     pub points: PointSource,
     pub estimation: Options,
@@ -184,7 +213,18 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
         }
     }
     phases.lap("points_seconds");
-    let estimate = estimate(&scene, &bvh, &all_points, &args.estimation, &mut phases)?;
+    let estimate = match estimate(
+        &scene,
+        &bvh,
+        &all_points,
+        &args.estimation,
+        &mut phases,
+        &args.sharding,
+        "irradiance",
+    )? {
+        Estimated::Whole(e) => e,
+        Estimated::Part(stats) => return write_part_stats(args.stats.as_deref(), stats, phases),
+    };
     let Estimate {
         mut irradiance,
         mut standard_error,
@@ -261,17 +301,79 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+/// A shard's statistics (its part's counts and phase times), when asked for.
+pub fn write_part_stats(
+    path: Option<&Path>,
+    mut stats: serde_json::Map<String, serde_json::Value>,
+    phases: PhaseClock,
+) -> Result<(), Failure> {
+    if let Some(path) = path {
+        stats.insert("phases".into(), serde_json::Value::Object(phases.seconds));
+        stats.insert("peak_memory_bytes".into(), json!(peak_memory_bytes()));
+        write_stats(path, &stats)?;
+    }
+    Ok(())
+}
+
 /// The library pipeline with progress bars, its notes printed and its errors mapped to
-/// exit statuses; the pipeline's phase times join `phases`.
+/// exit statuses; the pipeline's phase times join `phases`. By `sharding`: the whole
+/// run; one shard, whose part is written (the job identified by the scene, the points,
+/// the options and `command`, the subcommand's name); or the merge of the parts, which
+/// must belong to this same job.
 pub fn estimate(
     scene: &detp::scene::Scene,
     bvh: &detp::embree::TriangleScene,
     pts: &Points,
     options: &Options,
     phases: &mut PhaseClock,
-) -> Result<Estimate, Failure> {
+    sharding: &Sharding,
+    command: &str,
+) -> Result<Estimated, Failure> {
     let bars = progress::PhaseBars::default();
-    let result = detp::estimate::estimate(scene, bvh, pts, options, &|p| bars.report(p));
+    let report = |p: detp::estimate::Progress| bars.report(p);
+    let result = match sharding {
+        Sharding::Whole => detp::estimate::estimate(scene, bvh, pts, options, &report),
+        Sharding::Shard {
+            shard,
+            partial,
+            command: line,
+        } => {
+            let part = detp::estimate::estimate_shard(scene, bvh, pts, options, *shard, &report);
+            bars.report(detp::estimate::Progress::End);
+            let part = part?;
+            let digest = job_digest(scene, pts, options, command);
+            write_partial_file(partial, digest, line, &part).map_err(|e| {
+                Failure::Input(format!("{}: cannot write ({e})", partial.display()))
+            })?;
+            let held: Vec<String> = part.sums.iter().map(|(b, _)| b.to_string()).collect();
+            println!(
+                "shard {shard}: batches {} of {}, {} points; wrote {}",
+                held.join(","),
+                part.batches,
+                part.points,
+                partial.display()
+            );
+            phases.absorb(part.phases.clone());
+            let mut stats = part.setup_stats.clone();
+            stats.insert("shard".into(), json!(shard.to_string()));
+            stats.insert("batches_held".into(), json!(held));
+            stats.insert("photons_traced".into(), json!(part.counts.photons_traced));
+            stats.insert("segments_traced".into(), json!(part.counts.segments_traced));
+            return Ok(Estimated::Part(stats));
+        }
+        Sharding::Merge(merged) => {
+            let digest = job_digest(scene, pts, options, command);
+            if let Some((path, _)) = merged.parts.iter().find(|(_, f)| f.digest != digest) {
+                return Err(Failure::Input(format!(
+                    "{}: the job it records no longer gives these points and options (was the scene or a points file changed, or a different --out kind asked for?); nothing written",
+                    path.display()
+                )));
+            }
+            let parts: Vec<detp::estimate::Partial> =
+                merged.parts.iter().map(|(_, f)| f.part.clone()).collect();
+            detp::estimate::finish(&parts)
+        }
+    };
     bars.report(detp::estimate::Progress::End);
     let mut estimate = result?;
     for note in &estimate.notes {
@@ -280,7 +382,7 @@ pub fn estimate(
     if let Some(serde_json::Value::Object(inner)) = estimate.stats.remove("phases") {
         phases.absorb(inner);
     }
-    Ok(estimate)
+    Ok(Estimated::Whole(estimate))
 }
 
 /// Writes run statistics as pretty JSON.

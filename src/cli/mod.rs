@@ -6,6 +6,7 @@ mod bench;
 mod commands;
 mod compare;
 mod irradiance;
+mod merge;
 mod progress;
 mod reference;
 mod render;
@@ -88,12 +89,39 @@ enum Command {
         #[arg(long, value_name = "DIR")]
         results: Option<PathBuf>,
     },
+    /// Combine the partial files of a sharded `irradiance` or `render` run (made with
+    /// --shard I/N --partial FILE) into exactly what the one-machine run writes: the job's
+    /// own outputs, or those given with --out. A missing, repeated, damaged or foreign part
+    /// is refused (exit 2) and nothing is written. Run it where the shards ran: it loads
+    /// the job's scene and points again. Format and Slurm use: README, "Cluster runs".
+    Merge(MergeFlags),
     /// Generate a test scene as glTF.
     #[command(subcommand)]
     Scene(SceneCommand),
     /// Measure speed. Prints medians of repeated runs measured in one process.
     #[command(subcommand)]
     Bench(BenchCommand),
+}
+
+#[derive(clap::Args)]
+struct MergeFlags {
+    /// The partial files, one per shard of the job, in any order.
+    #[arg(required = true, value_name = "PART.partial")]
+    parts: Vec<PathBuf>,
+    /// Outputs to write instead of the job's own (repeat for several): .csv, .glb or
+    /// .gltf for irradiance, one .exr for render.
+    #[arg(long, value_name = "FILE")]
+    out: Vec<PathBuf>,
+    /// Also write the run statistics as JSON (phase times summed over the shards).
+    #[arg(long, value_name = "FILE.json")]
+    stats: Option<PathBuf>,
+    /// render: write this PNG preview instead of the job's own.
+    #[arg(long, value_name = "FILE.png")]
+    preview: Option<PathBuf>,
+    /// Only check each file (format, size, checksum) and print its shard and job; exit 2
+    /// if any is damaged. Writes nothing.
+    #[arg(long)]
+    check: bool,
 }
 
 #[derive(Subcommand)]
@@ -352,9 +380,45 @@ struct EstimationFlags {
     /// and the photons used.
     #[arg(long, value_name = "ERROR", value_parser = parse_fraction)]
     target_error: Option<f64>,
+    /// Interleaved photon batches (2-4096): their spread gives each point's standard
+    /// error, and a shard takes whole batches, so a run split over more than 16 machines
+    /// needs more batches. Changes the standard errors' grouping, not the irradiance.
+    #[arg(long, default_value_t = detp::detp::batches::BATCHES, value_parser = parse_batches)]
+    batches: usize,
+    /// Trace only shard I of N of the photons (the batches b with b mod N = I) and write
+    /// their sums to --partial instead of the outputs; `detp merge` combines the N parts
+    /// into exactly this command's outputs. Every shard needs the same command line.
+    #[arg(long, value_name = "I/N", requires = "partial")]
+    shard: Option<detp::estimate::Shard>,
+    /// With --shard: the partial-sums file to write (FILE.partial; format: README,
+    /// "Cluster runs"). The --out files name the job's outputs, which the merge writes.
+    #[arg(long, value_name = "FILE.partial", requires = "shard")]
+    partial: Option<PathBuf>,
+}
+
+fn parse_batches(text: &str) -> Result<usize, String> {
+    match text.trim().parse::<usize>() {
+        Ok(b) if (2..=detp::estimate::MAX_BATCHES).contains(&b) => Ok(b),
+        _ => Err(format!(
+            "'{text}' is not a batch count: give 2 to {}",
+            detp::estimate::MAX_BATCHES
+        )),
+    }
 }
 
 impl EstimationFlags {
+    /// How the run is split: whole, or one shard of it writing its part.
+    fn sharding(&self, argv: &[String]) -> irradiance::Sharding {
+        match (self.shard, &self.partial) {
+            (Some(shard), Some(partial)) => irradiance::Sharding::Shard {
+                shard,
+                partial: partial.clone(),
+                command: merge::job_command(argv),
+            },
+            _ => irradiance::Sharding::Whole,
+        }
+    }
+
     fn estimation(self, memory_limit: u64) -> detp::estimate::Options {
         detp::estimate::Options {
             method: self.method,
@@ -371,6 +435,7 @@ impl EstimationFlags {
             direct: self.direct,
             direct_samples: self.direct_samples,
             clip_sectors: if self.clip { self.clip_sectors } else { 0 },
+            batches: self.batches,
         }
     }
 }
@@ -677,7 +742,8 @@ pub fn run() -> i32 {
     let memory_limit = cli
         .max_memory
         .unwrap_or_else(detp::detp::memory::default_limit_bytes);
-    match execute(cli.command, memory_limit) {
+    let argv: Vec<String> = std::env::args().collect();
+    match execute(cli.command, memory_limit, &argv) {
         Ok(()) => 0,
         Err(Failure::Input(message)) => {
             eprintln!("detp: {message}");
@@ -690,9 +756,34 @@ pub fn run() -> i32 {
     }
 }
 
-/// Runs one command (from the command line, or a job of `detp batch`).
-fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
+/// Runs one command (from the command line `argv`, or a job of `detp batch`).
+fn execute(command: Command, memory_limit: u64, argv: &[String]) -> Result<(), Failure> {
+    execute_sharded(command, memory_limit, argv, None)
+}
+
+/// [`execute`]; with `merged`, an `irradiance` or `render` command takes its estimate
+/// from these parts instead of computing it (`detp merge`).
+fn execute_sharded(
+    command: Command,
+    memory_limit: u64,
+    argv: &[String],
+    merged: Option<irradiance::Merged>,
+) -> Result<(), Failure> {
+    let sharding = |e: &EstimationFlags| match merged {
+        Some(m) => irradiance::Sharding::Merge(m),
+        None => e.sharding(argv),
+    };
     match command {
+        Command::Merge(f) => merge::run(
+            &merge::MergeArgs {
+                parts: f.parts,
+                out: f.out,
+                stats: f.stats,
+                preview: f.preview,
+                check: f.check,
+            },
+            memory_limit,
+        ),
         Command::Batch { jobs, results } => batch::run(&jobs, results.as_deref(), memory_limit),
         Command::Info { scene, load } => commands::info(&scene, load.allow_external_files),
         Command::Trace {
@@ -764,11 +855,13 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
         ),
         Command::Irradiance(f) => f
             .out
+            .clone()
             .into_iter()
             .map(irradiance::Output::from_path)
             .collect::<Result<Vec<_>, _>>()
             .and_then(|outputs| {
                 irradiance::run(&irradiance::IrradianceArgs {
+                    sharding: sharding(&f.estimation),
                     points: match (f.points, f.vertices, f.samples) {
                         (Some(path), _, _) => irradiance::PointSource::Csv(path),
                         (None, true, _) => irradiance::PointSource::Vertices,
@@ -789,6 +882,7 @@ fn execute(command: Command, memory_limit: u64) -> Result<(), Failure> {
                 "--exposure must be positive and finite, not {x}"
             ))),
             _ => render::run(&render::RenderArgs {
+                sharding: sharding(&f.estimation),
                 scene: f.scene,
                 camera: f.camera,
                 width: f.width,

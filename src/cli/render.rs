@@ -2,7 +2,7 @@
 //! optional PNG preview.
 
 use super::commands::{build_bvh, load_scene};
-use super::irradiance::{estimate, write_stats};
+use super::irradiance::{estimate, write_part_stats, write_stats, Estimated, Sharding};
 use super::{check_memory, Failure};
 use detp::estimate::{Options, PhaseClock};
 use detp::output::image::{self, Precision};
@@ -12,6 +12,7 @@ use serde_json::json;
 use std::path::PathBuf;
 
 pub struct RenderArgs {
+    pub sharding: Sharding,
     pub scene: PathBuf,
     pub camera: Option<String>,
     pub width: Option<u32>,
@@ -148,7 +149,20 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
 
     let (radiance, estimate, points) = if args.at_pixels {
         let (points, of_pixel) = render::hit_points(mesh, &hits);
-        let e = estimate(&scene, &bvh, &points, &args.estimation, &mut phases)?;
+        let e = match estimate(
+            &scene,
+            &bvh,
+            &points,
+            &args.estimation,
+            &mut phases,
+            &args.sharding,
+            "render --at-pixels",
+        )? {
+            Estimated::Whole(e) => e,
+            Estimated::Part(stats) => {
+                return write_part_stats(args.stats.as_deref(), stats, phases)
+            }
+        };
         (
             render::radiance_at_hits(mesh, &hits, &of_pixel, &e.irradiance),
             e,
@@ -156,7 +170,20 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
         )
     } else {
         let visible = VisibleVertices::of(mesh, &hits);
-        let e = estimate(&scene, &bvh, &visible.points, &args.estimation, &mut phases)?;
+        let e = match estimate(
+            &scene,
+            &bvh,
+            &visible.points,
+            &args.estimation,
+            &mut phases,
+            &args.sharding,
+            "render",
+        )? {
+            Estimated::Whole(e) => e,
+            Estimated::Part(stats) => {
+                return write_part_stats(args.stats.as_deref(), stats, phases)
+            }
+        };
         (
             visible.radiance(mesh, &hits, &e.irradiance),
             e,

@@ -1,49 +1,61 @@
-//! Standard errors from photon batches: the photons of a run are dealt into `BATCHES`
-//! interleaved batches (photon p → batch p mod BATCHES), so each batch samples every
-//! emitter and is an unbiased estimate on its own, carrying 1/BATCHES of the photons.
-//! A point's irradiance is the mean of its batch estimates, its standard error their
-//! spread over √k; with all batches done the mean is the whole run's estimate.
+//! Standard errors from photon batches: the photons of a run are dealt into B interleaved
+//! batches (photon p → batch p mod B; B = [`BATCHES`] unless the run asks for more), so
+//! each batch samples every emitter and is an unbiased estimate on its own, carrying 1/B
+//! of the photons. A point's irradiance is the mean of its batch estimates, its standard
+//! error their spread over √k; with all batches done the mean is the whole run's estimate.
+//! Batches are also what a run is sharded by: each batch's sums come from its own photons
+//! alone, so batches traced on different machines combine exactly as in one run.
 
 use crate::photon::{PhotonSubset, RaySet};
 use glam::DVec3;
 
-/// Batches per run.
+/// Batches per run unless it asks for another count.
 pub const BATCHES: usize = 16;
 
-/// The photons of batch `b`.
-pub fn subset(b: usize) -> PhotonSubset {
+/// The photons of batch `b` of `batches`.
+pub fn subset(b: usize, batches: usize) -> PhotonSubset {
     PhotonSubset {
         first: b as u64,
-        step: BATCHES as u64,
+        step: batches as u64,
     }
 }
 
 /// Splits stored rays (every segment of every photon, as a ray file holds them) by photon
-/// into the batches (every photon's path starts with its one depth-0 segment), each
+/// into `batches` batches (every photon's path starts with its one depth-0 segment), each
 /// keeping segment order and only the segments of depth `min_depth` or more: what
-/// [`crate::photon::trace_subset`] gives for [`subset`]`(b)`.
-pub fn split(rays: &RaySet, min_depth: u8) -> Vec<RaySet> {
-    let mut out: Vec<RaySet> = (0..BATCHES).map(|_| RaySet::default()).collect();
+/// [`crate::photon::trace_subset`] gives for [`subset`]`(b, batches)`.
+pub fn split(rays: &RaySet, min_depth: u8, batches: usize) -> Vec<RaySet> {
+    let mut out: Vec<RaySet> = (0..batches).map(|_| RaySet::default()).collect();
     let mut photon = usize::MAX;
     for s in rays.iter() {
         if s.depth == 0 {
             photon = photon.wrapping_add(1);
         }
         if s.depth >= min_depth {
-            out[photon % BATCHES].push(&s);
+            out[photon % batches].push(&s);
         }
     }
     out
 }
 
 /// Per-point batch sums of crossing power, accumulated batch by batch.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct BatchSums {
+    /// Batches of the run (each carries 1/batches of its photons).
+    pub batches: usize,
     /// `sums[b][p]`: Σ power of batch b's segments crossing disc p (W, RGB).
     pub sums: Vec<Vec<DVec3>>,
 }
 
 impl BatchSums {
+    /// No batch done yet of a run of `batches` batches.
+    pub fn new(batches: usize) -> BatchSums {
+        BatchSums {
+            batches,
+            sums: Vec::new(),
+        }
+    }
+
     pub fn push(&mut self, power: Vec<DVec3>) {
         self.sums.push(power);
     }
@@ -66,7 +78,7 @@ impl BatchSums {
             if areas[p] <= 0.0 {
                 continue;
             }
-            let scale = BATCHES as f64 / areas[p];
+            let scale = self.batches as f64 / areas[p];
             let estimates: Vec<DVec3> = self.sums.iter().map(|b| b[p] * scale).collect();
             let mean = estimates.iter().copied().sum::<DVec3>() / k as f64;
             e[p] = mean;
@@ -121,7 +133,7 @@ mod tests {
                 });
             }
         }
-        let batches = split(&rays, 0);
+        let batches = split(&rays, 0, BATCHES);
         assert_eq!(batches.iter().map(RaySet::len).sum::<usize>(), rays.len());
         for (b, set) in batches.iter().enumerate() {
             for s in set.iter() {
@@ -132,7 +144,7 @@ mod tests {
 
     #[test]
     fn mean_and_standard_error_of_the_batches() {
-        let mut sums = BatchSums::default();
+        let mut sums = BatchSums::new(BATCHES);
         for b in 0..4 {
             sums.push(vec![DVec3::splat(f64::from(b))]);
         }

@@ -35,6 +35,7 @@
 //! ```
 
 pub mod direct;
+pub mod partial;
 
 use crate::detp::batches::{self, BatchSums, BATCHES};
 use crate::detp::clip::DiscSupport;
@@ -51,6 +52,7 @@ use crate::photon::{
 use crate::scene::Scene;
 use direct::{direct_irradiance, DirectLight, DirectSamples};
 use glam::DVec3;
+pub use partial::{PartCounts, Partial, Shard, Shared};
 use serde_json::json;
 use std::fmt;
 use std::path::PathBuf;
@@ -137,7 +139,13 @@ pub struct Options {
     pub direct_samples: DirectSamples,
     /// Sectors each disc is clipped in; 0: whole discs (the paper's).
     pub clip_sectors: u32,
+    /// Interleaved photon batches (2 to [`MAX_BATCHES`]): their spread gives the standard
+    /// error, and a shard takes whole batches.
+    pub batches: usize,
 }
+
+/// The most photon batches a run may have.
+pub const MAX_BATCHES: usize = 4096;
 
 impl Default for Options {
     /// The command line's defaults.
@@ -157,6 +165,7 @@ impl Default for Options {
             direct: DirectMode::ShadowRays,
             direct_samples: DirectSamples::Auto,
             clip_sectors: crate::detp::clip::DEFAULT_SECTORS,
+            batches: BATCHES,
         }
     }
 }
@@ -386,7 +395,88 @@ pub fn estimate_with_direct(
         }
         _ => {}
     }
-    let mut phases = PhaseClock::start();
+    let mut plan = plan(scene, bvh, points, options, Shard::WHOLE, direct, progress)?;
+    if plan.method == Method::PhotonMap {
+        return Ok(photon_map(&mut plan, points, options, progress));
+    }
+    let part = trace_batches(plan, scene, bvh, points, options, Shard::WHOLE, progress)?;
+    finish(std::slice::from_ref(&part))
+}
+
+/// The part of a run that shard `shard` computes: the sums of its photon batches (and,
+/// for shard 0, the support areas and direct light every shard shares), for [`finish`]
+/// to combine with the other shards' parts into exactly the one-machine [`estimate`].
+pub fn estimate_shard(
+    scene: &Scene,
+    bvh: &TriangleScene,
+    points: &Points,
+    options: &Options,
+    shard: Shard,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Partial, EstimateError> {
+    if options.target_error.is_some() {
+        return Err(EstimateError::Input(
+            "--target-error stops after the batches that reach it, which a shard cannot know ahead of the others: run without --shard, or give --photons instead".into(),
+        ));
+    }
+    if options.rays.is_some() {
+        return Err(EstimateError::Input(
+            "--rays: a ray file is read whole by each run; shard a run that traces its photons"
+                .into(),
+        ));
+    }
+    if shard.count as usize > options.batches {
+        return Err(EstimateError::Input(format!(
+            "--shard {shard}: a run has {} photon batches and a shard takes whole batches; give --batches {} or more",
+            options.batches, shard.count
+        )));
+    }
+    let plan = plan(scene, bvh, points, options, shard, None, progress)?;
+    if plan.method == Method::PhotonMap {
+        return Err(EstimateError::Input(
+            "--method photon-map: k nearest neighbours do not add up over photons, so its runs cannot be sharded".into(),
+        ));
+    }
+    trace_batches(plan, scene, bvh, points, options, shard, progress)
+}
+
+/// What the pipeline fixes before it traces the batches: the same in every shard.
+struct Plan<'a> {
+    tracer: Tracer<'a>,
+    settings: TraceSettings,
+    /// A ray file's photon count and its rays split by batch.
+    file_rays: Option<(u64, Vec<RaySet>)>,
+    photons: u64,
+    depth_from: u8,
+    radius: f32,
+    method: Method,
+    stream: bool,
+    discs: Vec<crate::geom::disc::Disc>,
+    support: DiscSupport,
+    /// Computed only where it is needed: the whole run, or shard 0.
+    direct: Option<DirectLight>,
+    notes: Vec<String>,
+    stats: serde_json::Map<String, serde_json::Value>,
+    phases: PhaseClock,
+}
+
+/// Radius, method, memory checks, supports and (for the shard carrying it) direct light.
+fn plan<'a>(
+    scene: &'a Scene,
+    bvh: &'a TriangleScene,
+    points: &Points,
+    options: &Options,
+    shard: Shard,
+    direct: Option<&DirectLight>,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Plan<'a>, EstimateError> {
+    if !(2..=MAX_BATCHES).contains(&options.batches) {
+        return Err(EstimateError::Internal(format!(
+            "{} photon batches; a run takes 2 to {MAX_BATCHES}",
+            options.batches
+        )));
+    }
+    let phases = PhaseClock::start();
     let mut notes = Vec::new();
     let mut stats = serde_json::Map::new();
     let scene_name = scene.source.display().to_string();
@@ -415,7 +505,10 @@ pub fn estimate_with_direct(
                 )));
             }
             stats.insert("photons".into(), json!(header.photons));
-            Some((header.photons, batches::split(&rays, depth_from)))
+            Some((
+                header.photons,
+                batches::split(&rays, depth_from, options.batches),
+            ))
         }
         None => None,
     };
@@ -457,6 +550,7 @@ pub fn estimate_with_direct(
             options.radius
         )));
     }
+    let mut phases = phases;
     phases.lap("setup_seconds");
 
     let discs = points.discs(radius);
@@ -485,7 +579,7 @@ pub fn estimate_with_direct(
     let held = if method == Method::PhotonMap {
         segments
     } else {
-        segments / BATCHES as f64
+        segments / options.batches as f64
     };
     let ray_bytes = if stream || file_rays.is_some() {
         0.0
@@ -550,7 +644,7 @@ pub fn estimate_with_direct(
 
     let direct = match options.direct {
         DirectMode::ShadowRays if direct.is_some() => direct.cloned(),
-        DirectMode::ShadowRays => {
+        DirectMode::ShadowRays if shard.carries_shared() => {
             progress(Progress::Begin {
                 phase: "direct light",
                 total: points.len() as u64,
@@ -573,109 +667,201 @@ pub fn estimate_with_direct(
             );
             Some(d)
         }
-        DirectMode::Detp => None,
+        DirectMode::ShadowRays | DirectMode::Detp => None,
     };
     phases.lap("direct_seconds");
+    stats.insert("mean_spacing_m".into(), json!(spacing));
+    stats.insert("seed".into(), json!(options.seed));
+    stats.insert("q".into(), json!(options.q));
+    stats.insert("direct_light".into(), json!(options.direct.to_string()));
+    stats.insert("counted_from_bounce".into(), json!(depth_from));
+    Ok(Plan {
+        tracer,
+        settings,
+        file_rays,
+        photons,
+        depth_from,
+        radius,
+        method,
+        stream,
+        discs,
+        support,
+        direct,
+        notes,
+        stats,
+        phases,
+    })
+}
 
-    // Photons are dealt into interleaved batches: the DETP irradiance is the mean of the
-    // batch estimates and its standard error their spread; --target-error stops early.
-    let mut sums = BatchSums::default();
-    let mut tests = 0u64;
-    let mut crossing_count = 0u64;
+/// The photon map: k nearest landings over all batches at once (they do not add up
+/// over batches, so this estimator has no standard error of its own and no shards).
+fn photon_map(
+    plan: &mut Plan,
+    points: &Points,
+    options: &Options,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Estimate {
     let mut traced = TraceStats::default();
-    let mut stored_segments = 0u64;
-    let combine = |sums: &BatchSums| -> (Vec<DVec3>, Vec<DVec3>) {
-        let (mut e, mut se) = sums.irradiance(support.areas());
-        if sums.done() == 0 {
-            e = vec![DVec3::ZERO; points.len()];
-            se = e.clone();
+    progress(Progress::Begin {
+        phase: "tracing and estimating",
+        total: plan.photons,
+        unit: "photons",
+    });
+    let advance = |n: u64| progress(Progress::Advance(n));
+    let mut all = RaySet::default();
+    for b in 0..options.batches {
+        let rays = match &plan.file_rays {
+            Some((_, parts)) => parts[b].clone(),
+            None => {
+                let (rays, t) = trace_subset(
+                    &plan.tracer,
+                    &plan.settings,
+                    batches::subset(b, options.batches),
+                    plan.depth_from,
+                    &advance,
+                );
+                traced.add(&t);
+                rays
+            }
+        };
+        for s in rays.iter() {
+            all.push(&s);
         }
-        add_direct(direct.as_ref(), &mut e, &mut se);
-        (e, se)
+    }
+    progress(Progress::End);
+    plan.phases.lap("trace_seconds");
+    let map = PhotonMap::build(&all);
+    plan.phases.lap("index_build_seconds");
+    let k = match options.k {
+        Neighbours::Fixed(k) => k,
+        Neighbours::Auto => {
+            let k = auto_k(plan.photons);
+            plan.notes.push(format!(
+                "k auto: {k} nearest landings, {AUTO_K_AT_1E6}·(N/10⁶)^(2/3) for N = {} photons",
+                plan.photons
+            ));
+            k
+        }
     };
+    let mut e = map.irradiance(&all, &points.positions, &points.normals, k);
+    plan.phases.lap("query_seconds");
+    let mut stats = std::mem::take(&mut plan.stats);
+    stats.insert("landings".into(), json!(map.landings()));
+    stats.insert("k".into(), json!(k));
+    // k nearest neighbours do not add up over batches: no standard error of their own.
+    let mut se = vec![DVec3::ZERO; e.len()];
+    add_direct(plan.direct.as_ref(), &mut e, &mut se);
+    if points.is_empty() {
+        e.clear();
+        se.clear();
+    }
+    if plan.file_rays.is_none() {
+        stats.insert("photons".into(), json!(traced.photons));
+        stats.insert("segments_traced".into(), json!(traced.segments));
+    }
+    stats.insert("segments".into(), json!(all.len()));
+    stats.insert("method".into(), json!(Method::PhotonMap.name()));
+    stats.insert("radius_m".into(), json!(plan.radius));
+    stats.insert("threads".into(), json!(rayon::current_num_threads()));
+    stats.insert(
+        "phases".into(),
+        serde_json::Value::Object(std::mem::take(&mut plan.phases.seconds)),
+    );
+    Estimate {
+        irradiance: e,
+        standard_error: se,
+        method: Method::PhotonMap,
+        radius: plan.radius,
+        notes: std::mem::take(&mut plan.notes),
+        stats,
+    }
+}
+
+/// Irradiance and standard error per point from the batches done so far (areas from the
+/// supports), with the direct light added.
+fn combine(
+    sums: &BatchSums,
+    areas: &[f64],
+    direct: Option<&DirectLight>,
+    points: usize,
+) -> (Vec<DVec3>, Vec<DVec3>) {
+    let (mut e, mut se) = sums.irradiance(areas);
+    if sums.done() == 0 {
+        e = vec![DVec3::ZERO; points];
+        se = e.clone();
+    }
+    add_direct(direct, &mut e, &mut se);
+    (e, se)
+}
+
+/// Traces and queries the batches of `shard` (all of them for the whole run, stopping
+/// early at a target error), batch by batch, into a [`Partial`].
+fn trace_batches(
+    mut plan: Plan,
+    scene: &Scene,
+    bvh: &TriangleScene,
+    points: &Points,
+    options: &Options,
+    shard: Shard,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Partial, EstimateError> {
+    let method = plan.method;
+    let batches = options.batches;
+    let mine: Vec<usize> = shard.batches(batches).collect();
+    let mut sums = BatchSums::new(batches);
+    let mut held = Vec::new();
+    let mut counts = PartCounts::default();
+    let mut traced = TraceStats::default();
+    let areas = plan.support.areas().to_vec();
+    // --target-error (whole runs only) stops once the batches done reach it.
     let enough = |sums: &BatchSums| {
         options.target_error.is_some_and(|t| {
             sums.done() >= 4 && {
-                let (e, se) = combine(sums);
+                let (e, se) = combine(sums, &areas, plan.direct.as_ref(), points.len());
                 batches::p95_relative_error(&e, &se) <= t
             }
         })
     };
-    let batch_of = |b: usize, bar: &(dyn Fn(u64) + Sync)| -> (RaySet, TraceStats) {
-        match &file_rays {
-            Some((_, parts)) => (parts[b].clone(), TraceStats::default()),
-            None => trace_subset(&tracer, &settings, batches::subset(b), depth_from, bar),
-        }
-    };
+    let photons_here: u64 = mine
+        .iter()
+        .map(|&b| batches::subset(b, batches).len(plan.photons))
+        .sum();
     progress(Progress::Begin {
-        phase: if stream {
+        phase: if plan.stream {
             "tracing into discs"
         } else {
             "tracing and estimating"
         },
-        total: photons,
+        total: photons_here,
         unit: "photons",
     });
     let advance = |n: u64| progress(Progress::Advance(n));
-    let (mut e, mut se) = if method == Method::PhotonMap {
-        let mut all = RaySet::default();
-        for b in 0..BATCHES {
-            let (rays, t) = batch_of(b, &advance);
-            traced.add(&t);
-            for s in rays.iter() {
-                all.push(&s);
-            }
-        }
-        progress(Progress::End);
-        phases.lap("trace_seconds");
-        stored_segments = all.len() as u64;
-        let map = PhotonMap::build(&all);
-        phases.lap("index_build_seconds");
-        let k = match options.k {
-            Neighbours::Fixed(k) => k,
-            Neighbours::Auto => {
-                let k = auto_k(photons);
-                notes.push(format!(
-                    "k auto: {k} nearest landings, {AUTO_K_AT_1E6}·(N/10⁶)^(2/3) for N = {photons} photons"
-                ));
-                k
-            }
-        };
-        let e = map.irradiance(&all, &points.positions, &points.normals, k);
-        phases.lap("query_seconds");
-        stats.insert("landings".into(), json!(map.landings()));
-        stats.insert("k".into(), json!(k));
-        // k nearest neighbours do not add up over batches: no standard error of their own.
-        let mut e = e;
-        let mut se = vec![DVec3::ZERO; e.len()];
-        add_direct(direct.as_ref(), &mut e, &mut se);
-        (e, se)
-    } else if stream {
-        let disc_scene = DiscScene::new(bvh.device(), discs.clone())
+    let mut index_report = None;
+    if plan.stream {
+        let disc_scene = DiscScene::new(bvh.device(), plan.discs.clone())
             .map_err(|e| EstimateError::Internal(e.to_string()))?;
-        phases.lap("index_build_seconds");
-        for b in 0..BATCHES {
+        plan.phases.lap("index_build_seconds");
+        for &b in &mine {
             let (c, t) = disc_index::estimate_streaming(
-                &tracer,
-                &settings,
+                &plan.tracer,
+                &plan.settings,
                 &disc_scene,
-                &support,
-                batches::subset(b),
-                depth_from,
+                &plan.support,
+                batches::subset(b, batches),
+                plan.depth_from,
                 &advance,
             );
             traced.add(&t);
-            tests += c.tests;
-            crossing_count += c.crossings;
+            counts.tests += c.tests;
+            counts.crossings += c.crossings;
+            held.push(b);
             sums.push(c.power);
             if enough(&sums) {
                 break;
             }
         }
         progress(Progress::End);
-        phases.lap("trace_and_query_seconds");
-        stats.insert("streamed".into(), json!(true));
-        combine(&sums)
+        plan.phases.lap("trace_and_query_seconds");
     } else {
         // Stored rays, batch by batch: a DETP index built once over the discs, or (the
         // landing estimator) each batch's landings in a k-d tree.
@@ -688,25 +874,39 @@ pub fn estimate_with_direct(
                 scene_radius: scene.bounding_radius(),
             };
             Some(
-                BuiltMethod::build(method, &discs, &support, &method_settings, bvh.device())
-                    .map_err(|e| EstimateError::Internal(e.to_string()))?,
+                BuiltMethod::build(
+                    method,
+                    &plan.discs,
+                    &plan.support,
+                    &method_settings,
+                    bvh.device(),
+                )
+                .map_err(|e| EstimateError::Internal(e.to_string()))?,
             )
         };
-        phases.lap("index_build_seconds");
-        let mut report = None;
-        for b in 0..BATCHES {
-            let (rays, t) = batch_of(b, &advance);
-            if file_rays.is_some() {
-                advance(photons.div_ceil(BATCHES as u64));
-            }
+        plan.phases.lap("index_build_seconds");
+        for &b in &mine {
+            let (rays, t) = match &plan.file_rays {
+                Some((_, parts)) => {
+                    advance(plan.photons.div_ceil(batches as u64));
+                    (parts[b].clone(), TraceStats::default())
+                }
+                None => trace_subset(
+                    &plan.tracer,
+                    &plan.settings,
+                    batches::subset(b, batches),
+                    plan.depth_from,
+                    &advance,
+                ),
+            };
             traced.add(&t);
-            stored_segments += rays.len() as u64;
+            counts.stored_segments += rays.len() as u64;
             let power = match &built {
                 Some(built) => {
                     let (c, r) = built.query(&rays, false);
-                    tests += c.tests;
-                    crossing_count += c.crossings;
-                    report = Some(r);
+                    counts.tests += c.tests;
+                    counts.crossings += c.crossings;
+                    index_report = Some((b, index_json(Some(r))));
                     c.power
                 }
                 None => {
@@ -714,74 +914,140 @@ pub fn estimate_with_direct(
                         &rays,
                         &points.positions,
                         &points.normals,
-                        radius,
+                        plan.radius,
                     );
-                    crossing_count += counted;
+                    counts.crossings += counted;
                     power
                 }
             };
+            held.push(b);
             sums.push(power);
             if enough(&sums) {
                 break;
             }
         }
         progress(Progress::End);
-        phases.lap("trace_and_query_seconds");
-        if built.is_some() {
-            stats.insert("index".into(), index_json(report));
+        plan.phases.lap("trace_and_query_seconds");
+        if built.is_some() && index_report.is_none() {
+            index_report = Some((0, index_json(None)));
         }
-        combine(&sums)
+    }
+    counts.photons_traced = traced.photons;
+    counts.segments_traced = traced.segments;
+    let shared = shard.carries_shared().then(|| Shared {
+        areas: areas.clone(),
+        direct: plan.direct.take(),
+    });
+    Ok(Partial {
+        shard,
+        batches,
+        photons: plan.photons,
+        points: points.len(),
+        method,
+        radius: plan.radius,
+        streamed: plan.stream,
+        from_ray_file: plan.file_rays.is_some(),
+        notes: plan.notes,
+        setup_stats: plan.stats,
+        counts,
+        index_report,
+        phases: plan.phases.seconds,
+        shared,
+        sums: held.into_iter().zip(sums.sums).collect(),
+    })
+}
+
+/// The estimate from the parts of one run: its batches in order (a prefix of them where
+/// a target error stopped the run), the shared parts from shard 0. One part of shard
+/// 0/1 is the whole run; the parts of shards 0/N … N−1/N give the same bits, since each
+/// batch's sums are the same numbers either way and are combined in the same order.
+pub fn finish(parts: &[Partial]) -> Result<Estimate, EstimateError> {
+    let Some(first) = parts.iter().find(|p| p.shared.is_some()) else {
+        return Err(EstimateError::Internal(
+            "no part carries the shared per-point data (shard 0)".into(),
+        ));
     };
-    if points.is_empty() {
+    let shared = first.shared.as_ref().expect("found with shared data");
+    let batches = first.batches;
+    let mut by_batch: Vec<Option<&Vec<DVec3>>> = vec![None; batches];
+    for part in parts {
+        for (b, power) in &part.sums {
+            if *b >= batches || by_batch[*b].replace(power).is_some() {
+                return Err(EstimateError::Internal(format!(
+                    "batch {b} is missing from or repeated in the parts"
+                )));
+            }
+        }
+    }
+    let mut sums = BatchSums::new(batches);
+    for power in by_batch.iter().map_while(|p| *p) {
+        sums.push(power.clone());
+    }
+    let (mut e, mut se) = combine(&sums, &shared.areas, shared.direct.as_ref(), first.points);
+    if first.points == 0 {
         e.clear();
         se.clear();
     }
-
-    if file_rays.is_none() {
-        stats.insert("photons".into(), json!(traced.photons));
-        stats.insert("segments_traced".into(), json!(traced.segments));
+    let mut counts = PartCounts::default();
+    let mut phases = serde_json::Map::new();
+    for part in parts {
+        counts.add(&part.counts);
+        for (name, seconds) in &part.phases {
+            let total = phases.get(name).and_then(|v| v.as_f64()).unwrap_or(0.0)
+                + seconds.as_f64().unwrap_or(0.0);
+            phases.insert(name.clone(), json!(total));
+        }
+    }
+    let method = first.method;
+    let mut stats = first.setup_stats.clone();
+    if let Some((_, report)) = parts
+        .iter()
+        .filter_map(|p| p.index_report.as_ref())
+        .max_by_key(|(b, _)| *b)
+    {
+        stats.insert("index".into(), report.clone());
+    }
+    if first.streamed {
+        stats.insert("streamed".into(), json!(true));
+    }
+    if !first.from_ray_file {
+        stats.insert("photons".into(), json!(counts.photons_traced));
+        stats.insert("segments_traced".into(), json!(counts.segments_traced));
     }
     stats.insert(
         "segments".into(),
-        json!(if stream {
-            traced.segments
+        json!(if first.streamed {
+            counts.segments_traced
         } else {
-            stored_segments
+            counts.stored_segments
         }),
     );
-    stats.insert("direct_light".into(), json!(options.direct.to_string()));
-    stats.insert("counted_from_bounce".into(), json!(depth_from));
     if method.is_detp() {
-        stats.insert("ray_disc_tests".into(), json!(tests));
-        stats.insert("crossings".into(), json!(crossing_count));
+        stats.insert("ray_disc_tests".into(), json!(counts.tests));
+        stats.insert("crossings".into(), json!(counts.crossings));
     }
     if method == Method::Landing {
-        stats.insert("landings_within_radius".into(), json!(crossing_count));
+        stats.insert("landings_within_radius".into(), json!(counts.crossings));
     }
-    if method != Method::PhotonMap {
-        stats.insert("batches".into(), json!(sums.done()));
-        stats.insert(
-            "photons_used".into(),
-            json!(photons as f64 * sums.done() as f64 / BATCHES as f64),
-        );
-        stats.insert(
-            "p95_relative_standard_error".into(),
-            json!(batches::p95_relative_error(&e, &se)),
-        );
-    }
+    stats.insert("batches".into(), json!(sums.done()));
+    stats.insert(
+        "photons_used".into(),
+        json!(first.photons as f64 * sums.done() as f64 / batches as f64),
+    );
+    stats.insert(
+        "p95_relative_standard_error".into(),
+        json!(batches::p95_relative_error(&e, &se)),
+    );
     stats.insert("method".into(), json!(method.name()));
-    stats.insert("radius_m".into(), json!(radius));
-    stats.insert("mean_spacing_m".into(), json!(spacing));
-    stats.insert("seed".into(), json!(options.seed));
-    stats.insert("q".into(), json!(options.q));
-    stats.insert("threads".into(), json!(threads));
-    stats.insert("phases".into(), serde_json::Value::Object(phases.seconds));
+    stats.insert("radius_m".into(), json!(first.radius));
+    stats.insert("threads".into(), json!(rayon::current_num_threads()));
+    stats.insert("phases".into(), serde_json::Value::Object(phases));
     Ok(Estimate {
         irradiance: e,
         standard_error: se,
         method,
-        radius,
-        notes,
+        radius: first.radius,
+        notes: first.notes.clone(),
         stats,
     })
 }

@@ -1,0 +1,459 @@
+//! Shards of a run and the partial-sums file they write: what one shard of a run
+//! computed, for `detp merge` to combine into exactly what the whole run gives.
+//!
+//! A shard I of N takes the run's photon batches b with b mod N = I (a run has 16
+//! interleaved batches unless it asks for more, so N ≤ the batch count). Every shard
+//! derives the same radius, method and disc supports (all deterministic from the scene,
+//! points and options); shard 0 also computes the direct light, which is per point rather
+//! than per photon, and carries it with the support areas.
+//!
+//! Layout (version 1), all little-endian:
+//!
+//! | offset | size | field |
+//! | --- | --- | --- |
+//! | 0 | 8 | magic `DETPPART` |
+//! | 8 | 4 | format version (u32, 1) |
+//! | 12 | 4 | shard index I (u32) |
+//! | 16 | 4 | shard count N (u32) |
+//! | 20 | 4 | photon batches B of the run (u32) |
+//! | 24 | 8 | job digest (u64, [`job_digest`]) |
+//! | 32 | 8 | points P (u64) |
+//! | 40 | 4 | batches held h (u32) |
+//! | 44 | 4 | flags (u32): bit 0 shared per-point data follows (shard 0), bit 1 it includes direct light |
+//! | 48 | 8 | description size m in bytes (u64) |
+//! | 56 | m | description, JSON: the command to rerun, photons, method, radius, notes, statistics, counts, phase times |
+//! | 56 + m | 4h | the batches held (u32 each, increasing) |
+//! | … | 24 P h | per batch held, per point: Σ power of the crossing segments r, g, b (f64, W) |
+//! | … | 8 P | with bit 0: each point's support area (f64, m²) |
+//! | … | 48 P | with bit 1: direct irradiance r, g, b, then its standard error r, g, b (f64, W/m²) |
+//! | end | 8 | XXH3-64 of every byte before it |
+//!
+//! Files are written whole or not at all ([`crate::atomic`]); reading checks the size the
+//! header implies against the file before allocating, and the checksum. This module
+//! knows the pipeline's parts, not how they are computed or combined.
+
+use super::direct::DirectLight;
+use super::Options;
+use crate::detp::points::Points;
+use crate::detp::Method;
+use crate::scene::Scene;
+use glam::DVec3;
+use serde_json::json;
+use std::fmt;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+pub const PARTIAL_FILE_VERSION: u32 = 1;
+const MAGIC: &[u8; 8] = b"DETPPART";
+const HEADER_BYTES: usize = 56;
+
+/// Which batches one machine traces: shard `index` of `count` takes the batches b with
+/// b mod count = index.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    pub index: u32,
+    pub count: u32,
+}
+
+impl Shard {
+    /// The whole run on one machine.
+    pub const WHOLE: Shard = Shard { index: 0, count: 1 };
+
+    /// The batches of a run of `batches` that this shard traces, in increasing order.
+    pub fn batches(&self, batches: usize) -> impl Iterator<Item = usize> {
+        (self.index as usize..batches).step_by(self.count.max(1) as usize)
+    }
+
+    /// Whether this shard computes the per-point parts every shard shares.
+    pub fn carries_shared(&self) -> bool {
+        self.index == 0
+    }
+}
+
+impl fmt::Display for Shard {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Shard, String> {
+        let bad = || format!("'{text}' is not a shard: give I/N with 0 ≤ I < N, e.g. 0/4");
+        let (i, n) = text.trim().split_once('/').ok_or_else(bad)?;
+        let index: u32 = i.trim().parse().map_err(|_| bad())?;
+        let count: u32 = n.trim().parse().map_err(|_| bad())?;
+        if index < count {
+            Ok(Shard { index, count })
+        } else {
+            Err(bad())
+        }
+    }
+}
+
+/// Counts a part adds to the run's statistics.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PartCounts {
+    pub tests: u64,
+    pub crossings: u64,
+    pub photons_traced: u64,
+    pub segments_traced: u64,
+    pub stored_segments: u64,
+}
+
+impl PartCounts {
+    pub fn add(&mut self, other: &PartCounts) {
+        self.tests += other.tests;
+        self.crossings += other.crossings;
+        self.photons_traced += other.photons_traced;
+        self.segments_traced += other.segments_traced;
+        self.stored_segments += other.stored_segments;
+    }
+}
+
+/// The per-point data every shard derives but only shard 0 carries.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Shared {
+    /// Each point's support area (m²).
+    pub areas: Vec<f64>,
+    /// None with `--direct detp`.
+    pub direct: Option<DirectLight>,
+}
+
+/// What one shard of a run computed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Partial {
+    pub shard: Shard,
+    /// Photon batches of the run.
+    pub batches: usize,
+    /// Photons of the run.
+    pub photons: u64,
+    pub points: usize,
+    pub method: Method,
+    pub radius: f32,
+    pub streamed: bool,
+    pub from_ray_file: bool,
+    pub notes: Vec<String>,
+    /// Statistics fixed before tracing (shard 0's also count the direct light).
+    pub setup_stats: serde_json::Map<String, serde_json::Value>,
+    pub counts: PartCounts,
+    /// The index's report after the last batch this part queried, with that batch.
+    pub index_report: Option<(usize, serde_json::Value)>,
+    /// Seconds per phase of this part.
+    pub phases: serde_json::Map<String, serde_json::Value>,
+    pub shared: Option<Shared>,
+    /// `(b, power)`: batch b's Σ crossing power per point (W, RGB), batches increasing.
+    pub sums: Vec<(usize, Vec<DVec3>)>,
+}
+
+/// A partial file as read: the job it belongs to and its part.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PartialFile {
+    pub digest: u64,
+    /// The command line that made it, without its `--shard`, `--out` and `--stats`.
+    pub command: Vec<String>,
+    pub part: Partial,
+}
+
+#[derive(Debug)]
+pub struct PartialFileError {
+    pub path: PathBuf,
+    pub problem: String,
+}
+
+impl fmt::Display for PartialFileError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.path.display(), self.problem)
+    }
+}
+
+impl std::error::Error for PartialFileError {}
+
+/// Identifies a job: the scene's content, the points (frame positions, normals and world
+/// coordinates), the command and every option that changes the result.
+pub fn job_digest(scene: &Scene, points: &Points, options: &Options, command: &str) -> u64 {
+    let mut h = xxhash_rust::xxh3::Xxh3::new();
+    h.update(&PARTIAL_FILE_VERSION.to_le_bytes());
+    h.update(command.as_bytes());
+    h.update(&scene.content_hash().to_le_bytes());
+    h.update(&(points.len() as u64).to_le_bytes());
+    for v in points.positions.iter().chain(&points.normals) {
+        for x in v.to_array() {
+            h.update(&x.to_bits().to_le_bytes());
+        }
+    }
+    for w in &points.world {
+        for x in w.to_array() {
+            h.update(&x.to_bits().to_le_bytes());
+        }
+    }
+    // Debug forms are exact for these (integers, and floats printed to round trip).
+    let settings = format!(
+        "{:?}|{}|{}|{}|{}|{}|{:?}|{}|{}|{:?}|{}|{}",
+        options.method,
+        options.photons,
+        options.radius,
+        options.seed,
+        options.max_bounces,
+        options.q,
+        options.octree_depth,
+        options.k,
+        options.direct,
+        options.direct_samples,
+        options.clip_sectors,
+        options.batches,
+    );
+    h.update(settings.as_bytes());
+    h.digest()
+}
+
+fn vectors(out: &mut Vec<u8>, values: &[DVec3]) {
+    for v in values {
+        for x in v.to_array() {
+            out.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+}
+
+/// Writes `part` of the job `digest` (made by `command`) to `path`, atomically.
+pub fn write_partial_file(
+    path: &Path,
+    digest: u64,
+    command: &[String],
+    part: &Partial,
+) -> std::io::Result<()> {
+    let description = json!({
+        "command": command,
+        "photons": part.photons,
+        "method": part.method.name(),
+        "radius_m": part.radius,
+        "streamed": part.streamed,
+        "from_ray_file": part.from_ray_file,
+        "notes": part.notes,
+        "setup_stats": part.setup_stats,
+        "counts": [part.counts.tests, part.counts.crossings, part.counts.photons_traced,
+                   part.counts.segments_traced, part.counts.stored_segments],
+        "index_report": part.index_report,
+        "phases": part.phases,
+        "direct_counts": part.shared.as_ref().and_then(|s| s.direct.as_ref())
+            .map(|d| [d.shadow_rays, d.area_samples]),
+    });
+    let description = serde_json::to_vec(&description).expect("JSON of plain values");
+    let flags = match &part.shared {
+        None => 0u32,
+        Some(Shared { direct: None, .. }) => 1,
+        Some(Shared {
+            direct: Some(_), ..
+        }) => 3,
+    };
+    let mut out = Vec::with_capacity(
+        HEADER_BYTES + description.len() + part.sums.len() * (4 + 24 * part.points) + 64,
+    );
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&PARTIAL_FILE_VERSION.to_le_bytes());
+    out.extend_from_slice(&part.shard.index.to_le_bytes());
+    out.extend_from_slice(&part.shard.count.to_le_bytes());
+    out.extend_from_slice(&(part.batches as u32).to_le_bytes());
+    out.extend_from_slice(&digest.to_le_bytes());
+    out.extend_from_slice(&(part.points as u64).to_le_bytes());
+    out.extend_from_slice(&(part.sums.len() as u32).to_le_bytes());
+    out.extend_from_slice(&flags.to_le_bytes());
+    out.extend_from_slice(&(description.len() as u64).to_le_bytes());
+    out.extend_from_slice(&description);
+    for (b, _) in &part.sums {
+        out.extend_from_slice(&(*b as u32).to_le_bytes());
+    }
+    for (_, power) in &part.sums {
+        vectors(&mut out, power);
+    }
+    if let Some(shared) = &part.shared {
+        for a in &shared.areas {
+            out.extend_from_slice(&a.to_le_bytes());
+        }
+        if let Some(d) = &shared.direct {
+            vectors(&mut out, &d.irradiance);
+            vectors(&mut out, &d.standard_error);
+        }
+    }
+    let checksum = xxhash_rust::xxh3::xxh3_64(&out);
+    out.extend_from_slice(&checksum.to_le_bytes());
+    crate::atomic::write_file(path, |f| f.write_all(&out))
+}
+
+/// Little-endian reads from a byte slice whose size was checked up front.
+struct Cursor<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl Cursor<'_> {
+    fn take(&mut self, n: usize) -> &[u8] {
+        let s = &self.bytes[self.at..self.at + n];
+        self.at += n;
+        s
+    }
+    fn u32(&mut self) -> u32 {
+        u32::from_le_bytes(self.take(4).try_into().expect("4 bytes"))
+    }
+    fn u64(&mut self) -> u64 {
+        u64::from_le_bytes(self.take(8).try_into().expect("8 bytes"))
+    }
+    fn f64(&mut self) -> f64 {
+        f64::from_bits(self.u64())
+    }
+    fn vectors(&mut self, n: usize) -> Vec<DVec3> {
+        (0..n)
+            .map(|_| DVec3::new(self.f64(), self.f64(), self.f64()))
+            .collect()
+    }
+}
+
+/// Reads a partial file, checking its size, checksum and contents.
+pub fn read_partial_file(path: &Path) -> Result<PartialFile, PartialFileError> {
+    let fail = |problem: String| PartialFileError {
+        path: path.to_path_buf(),
+        problem,
+    };
+    let bytes = std::fs::read(path).map_err(|e| fail(format!("cannot read ({e})")))?;
+    if bytes.len() < HEADER_BYTES + 8 || &bytes[..8] != MAGIC {
+        return Err(fail("not a detp partial file (no DETPPART header)".into()));
+    }
+    let mut c = Cursor {
+        bytes: &bytes,
+        at: 8,
+    };
+    let version = c.u32();
+    if version != PARTIAL_FILE_VERSION {
+        return Err(fail(format!(
+            "partial file version {version}; this detp reads version {PARTIAL_FILE_VERSION}"
+        )));
+    }
+    let (index, count, batches) = (c.u32(), c.u32(), c.u32() as usize);
+    let digest = c.u64();
+    let points = c.u64();
+    let held = c.u32() as u64;
+    let flags = c.u32();
+    let described = c.u64();
+    let shared = flags & 1 != 0;
+    let direct = flags & 2 != 0;
+    // Sizes in u128, so that no header, however damaged, overflows them.
+    let expected = HEADER_BYTES as u128
+        + u128::from(described)
+        + u128::from(held) * (4 + 24 * u128::from(points))
+        + if shared { 8 * u128::from(points) } else { 0 }
+        + if direct { 48 * u128::from(points) } else { 0 }
+        + 8;
+    if expected != bytes.len() as u128 || flags > 3 || (direct && !shared) {
+        return Err(fail(format!(
+            "damaged or truncated: the header implies {expected} bytes, the file has {}",
+            bytes.len()
+        )));
+    }
+    let (body, tail) = bytes.split_at(bytes.len() - 8);
+    if xxhash_rust::xxh3::xxh3_64(body).to_le_bytes() != tail {
+        return Err(fail("damaged: the checksum does not match".into()));
+    }
+    if count == 0 || index >= count || batches < 2 || held as usize > batches {
+        return Err(fail(format!(
+            "shard {index}/{count} of {batches} batches holding {held} is not a valid part"
+        )));
+    }
+    let points = points as usize;
+    let text = c.take(described as usize);
+    let d: serde_json::Value =
+        serde_json::from_slice(text).map_err(|e| fail(format!("damaged description ({e})")))?;
+    let bad = |what: &str| fail(format!("damaged description: no valid '{what}'"));
+    let command: Vec<String> =
+        serde_json::from_value(d["command"].clone()).map_err(|_| bad("command"))?;
+    let method: Method = d["method"]
+        .as_str()
+        .and_then(|m| m.parse().ok())
+        .ok_or_else(|| bad("method"))?;
+    let object = |key: &str| match &d[key] {
+        serde_json::Value::Object(m) => Ok(m.clone()),
+        _ => Err(bad(key)),
+    };
+    let index_report: Option<(usize, serde_json::Value)> =
+        serde_json::from_value(d["index_report"].clone()).map_err(|_| bad("index_report"))?;
+    let [tests, crossings, photons_traced, segments_traced, stored_segments]: [u64; 5] =
+        serde_json::from_value(d["counts"].clone()).map_err(|_| bad("counts"))?;
+    let counts = PartCounts {
+        tests,
+        crossings,
+        photons_traced,
+        segments_traced,
+        stored_segments,
+    };
+    let mut held_batches = Vec::with_capacity(held as usize);
+    for _ in 0..held {
+        let b = c.u32() as usize;
+        if b >= batches || held_batches.last().is_some_and(|&last| last >= b) {
+            return Err(fail(format!("batch {b} is out of order or range")));
+        }
+        held_batches.push(b);
+    }
+    let sums = held_batches
+        .into_iter()
+        .map(|b| (b, c.vectors(points)))
+        .collect();
+    let shared = shared.then(|| {
+        let areas = (0..points).map(|_| c.f64()).collect();
+        let direct = direct.then(|| {
+            let [shadow_rays, area_samples]: [u64; 2] =
+                serde_json::from_value(d["direct_counts"].clone()).unwrap_or([0, 0]);
+            DirectLight {
+                irradiance: c.vectors(points),
+                standard_error: c.vectors(points),
+                shadow_rays,
+                area_samples,
+            }
+        });
+        Shared { areas, direct }
+    });
+    let part = Partial {
+        shard: Shard { index, count },
+        batches,
+        photons: d["photons"].as_u64().ok_or_else(|| bad("photons"))?,
+        points,
+        method,
+        radius: d["radius_m"].as_f64().ok_or_else(|| bad("radius_m"))? as f32,
+        streamed: d["streamed"].as_bool().ok_or_else(|| bad("streamed"))?,
+        from_ray_file: d["from_ray_file"]
+            .as_bool()
+            .ok_or_else(|| bad("from_ray_file"))?,
+        notes: serde_json::from_value(d["notes"].clone()).map_err(|_| bad("notes"))?,
+        setup_stats: object("setup_stats")?,
+        counts,
+        index_report,
+        phases: object("phases")?,
+        shared,
+        sums,
+    };
+    Ok(PartialFile {
+        digest,
+        command,
+        part,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_parse_and_take_interleaved_batches() {
+        let s: Shard = "1/3".parse().unwrap();
+        assert_eq!(s, Shard { index: 1, count: 3 });
+        assert_eq!(s.batches(8).collect::<Vec<_>>(), vec![1, 4, 7]);
+        assert!("3/3".parse::<Shard>().is_err());
+        assert!("1-3".parse::<Shard>().is_err());
+        // Every batch is in exactly one shard of N.
+        for n in 1..=5u32 {
+            let mut all: Vec<usize> = (0..n)
+                .flat_map(|i| Shard { index: i, count: n }.batches(16))
+                .collect();
+            all.sort_unstable();
+            assert_eq!(all, (0..16).collect::<Vec<_>>());
+        }
+    }
+}

@@ -1,0 +1,353 @@
+//! Sharded runs: the parts of `--shard I/N` merged by `detp merge`, in any order, give the
+//! one-machine run's files byte for byte (CSV, lit glTF, EXR), whatever the shard count
+//! and thread count; an incomplete, repeated, damaged or foreign set is refused with exit
+//! status 2, naming the file, and nothing is written.
+
+mod common;
+
+use common::{cornell_path, detp, detp_ok};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn text(path: &Path) -> String {
+    path.display().to_string()
+}
+
+/// `detp` with `args` at `threads` rayon threads, which must succeed.
+fn detp_threads(threads: usize, args: &[String]) -> Output {
+    let out = Command::new(env!("CARGO_BIN_EXE_detp"))
+        .env("RAYON_NUM_THREADS", threads.to_string())
+        .args(args)
+        .output()
+        .expect("run detp");
+    assert!(
+        out.status.success(),
+        "detp {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// Runs the job `job` (a command line without `detp`) as `count` shards at `threads`
+/// threads, writing `dir/NAME-I.partial`; returns the parts in the order `order` gives.
+fn shards(
+    dir: &Path,
+    name: &str,
+    job: &[String],
+    count: u32,
+    threads: usize,
+    order: &[u32],
+) -> Vec<PathBuf> {
+    for i in 0..count {
+        let mut args = job.to_vec();
+        args.extend([
+            "--shard".into(),
+            format!("{i}/{count}"),
+            "--partial".into(),
+            text(&dir.join(format!("{name}-{i}.partial"))),
+        ]);
+        detp_threads(threads, &args);
+    }
+    order
+        .iter()
+        .map(|i| dir.join(format!("{name}-{i}.partial")))
+        .collect()
+}
+
+fn merge(parts: &[PathBuf], outs: &[&Path]) -> Output {
+    let mut args: Vec<String> = vec!["merge".into()];
+    args.extend(parts.iter().map(|p| text(p)));
+    for o in outs {
+        args.extend(["--out".into(), text(o)]);
+    }
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    detp(&args)
+}
+
+fn strings(args: &[&str]) -> Vec<String> {
+    args.iter().map(|s| s.to_string()).collect()
+}
+
+/// The irradiance job used throughout: 200 sampled points of the Cornell box.
+fn csv_job(out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut job = strings(&[
+        "irradiance",
+        &text(&cornell_path()),
+        "--samples",
+        "200",
+        "--photons",
+        "6e4",
+        "--out",
+        &text(out),
+    ]);
+    job.extend(strings(extra));
+    job
+}
+
+fn same_bytes(a: &Path, b: &Path) {
+    let (x, y) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
+    assert!(!x.is_empty(), "{} is empty", a.display());
+    assert!(x == y, "{} and {} differ", a.display(), b.display());
+}
+
+/// Run statistics without what differs between any two runs (times, memory, threads).
+fn lasting_stats(path: &Path) -> serde_json::Value {
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    for key in ["phases", "peak_memory_bytes", "threads"] {
+        v.as_object_mut().unwrap().remove(key);
+    }
+    v
+}
+
+#[test]
+fn four_shards_in_any_order_merge_to_the_single_run_csv_glb_and_exr() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+
+    // Vertices, written as CSV and as the lit scene (back faces of double-sided surfaces
+    // included, since the job's outputs ask for a glTF).
+    let single_csv = d.join("single.csv");
+    let single_glb = d.join("single.glb");
+    let mut job = strings(&[
+        "irradiance",
+        &text(&cornell_path()),
+        "--vertices",
+        "--refine",
+        "5%",
+        "--photons",
+        "6e4",
+        "--out",
+        &text(&single_csv),
+        "--out",
+        &text(&single_glb),
+    ]);
+    let mut whole = job.clone();
+    whole.extend(strings(&["--stats", &text(&d.join("single.json"))]));
+    detp_threads(2, &whole);
+    let parts = shards(d, "lit", &job, 4, 2, &[2, 0, 3, 1]);
+    let (csv, glb, json) = (d.join("m.csv"), d.join("m.glb"), d.join("m.json"));
+    let mut args: Vec<String> = vec!["merge".into()];
+    args.extend(parts.iter().map(|p| text(p)));
+    args.extend(strings(&[
+        "--out",
+        &text(&csv),
+        "--out",
+        &text(&glb),
+        "--stats",
+        &text(&json),
+    ]));
+    detp_ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    same_bytes(&single_csv, &csv);
+    same_bytes(&single_glb, &glb);
+    assert_eq!(lasting_stats(&d.join("single.json")), lasting_stats(&json));
+
+    // Without --out the merge writes the job's own outputs.
+    std::fs::remove_file(&single_csv).unwrap();
+    std::fs::remove_file(&single_glb).unwrap();
+    let status = merge(&parts, &[]);
+    assert!(status.status.success());
+    same_bytes(&csv, &single_csv);
+    same_bytes(&glb, &single_glb);
+
+    // A picture with a disc at every pixel.
+    let single_exr = d.join("single.exr");
+    job = strings(&[
+        "render",
+        &text(&cornell_path()),
+        "--at-pixels",
+        "--width",
+        "24",
+        "--height",
+        "18",
+        "--photons",
+        "6e4",
+        "--out",
+        &text(&single_exr),
+    ]);
+    detp_threads(2, &job);
+    let parts = shards(d, "picture", &job, 4, 2, &[3, 1, 0, 2]);
+    let exr = d.join("m.exr");
+    let out = merge(&parts, &[&exr]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    same_bytes(&single_exr, &exr);
+}
+
+#[test]
+fn one_two_and_three_shards_and_every_sharded_method_give_the_single_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let single = d.join("single.csv");
+    detp_threads(2, &csv_job(&single, &[]));
+    for (count, order) in [(1, vec![0]), (2, vec![1, 0]), (3, vec![2, 0, 1])] {
+        let merged = d.join(format!("merged-{count}.csv"));
+        let parts = shards(
+            d,
+            &format!("n{count}"),
+            &csv_job(&single, &[]),
+            count,
+            2,
+            &order,
+        );
+        let out = merge(&parts, &[&merged]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        same_bytes(&single, &merged);
+    }
+    // Each method and light model takes the same path through the batches.
+    for (name, extra) in [
+        ("raw", vec!["--method", "raw"]),
+        ("sphere", vec!["--method", "sphere-cache"]),
+        ("octree", vec!["--method", "disc-octree", "--clip", "off"]),
+        ("landing", vec!["--method", "landing", "--radius", "2%"]),
+        ("pure", vec!["--direct", "detp", "--batches", "24"]),
+    ] {
+        let single = d.join(format!("{name}.csv"));
+        detp_threads(2, &csv_job(&single, &extra));
+        let parts = shards(d, name, &csv_job(&single, &extra), 3, 2, &[1, 2, 0]);
+        let merged = d.join(format!("{name}-merged.csv"));
+        let out = merge(&parts, &[&merged]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        same_bytes(&single, &merged);
+    }
+}
+
+#[test]
+fn shards_traced_at_one_thread_merge_to_the_run_at_two() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let single = d.join("single.csv");
+    detp_threads(2, &csv_job(&single, &[]));
+    let parts = shards(d, "t1", &csv_job(&single, &[]), 4, 1, &[0, 1, 2, 3]);
+    let merged = d.join("merged.csv");
+    let out = merge(&parts, &[&merged]);
+    assert!(out.status.success());
+    same_bytes(&single, &merged);
+}
+
+/// Runs a merge expected to be refused: exit 2, `named` in the message, no output.
+fn refused(parts: &[PathBuf], named: &str, out: &Path) {
+    let result = merge(parts, &[out]);
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains(named), "'{named}' not in: {stderr}");
+    assert!(!out.exists(), "{} was written", out.display());
+    let leftovers: Vec<_> = std::fs::read_dir(out.parent().unwrap())
+        .unwrap()
+        .flatten()
+        .filter(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .starts_with(".detp-partial-")
+        })
+        .collect();
+    assert!(leftovers.is_empty());
+}
+
+#[test]
+fn missing_repeated_foreign_and_damaged_parts_are_refused_and_nothing_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let single = d.join("single.csv");
+    let out = d.join("merged.csv");
+    for count in [2u32, 3, 4] {
+        let order: Vec<u32> = (0..count).collect();
+        let parts = shards(
+            d,
+            &format!("job{count}"),
+            &csv_job(&single, &[]),
+            count,
+            2,
+            &order,
+        );
+        let name = |i: usize| parts[i].file_name().unwrap().to_string_lossy().to_string();
+
+        // Missing: each one left out in turn.
+        for leave_out in 0..count as usize {
+            let some: Vec<PathBuf> = (0..count as usize)
+                .filter(|&i| i != leave_out)
+                .map(|i| parts[i].clone())
+                .collect();
+            refused(&some, &format!("shard {leave_out}/{count}"), &out);
+        }
+        // Repeated.
+        let mut twice = parts.clone();
+        twice.push(parts[count as usize - 1].clone());
+        refused(&twice, &name(count as usize - 1), &out);
+
+        // Foreign: the same shard of a job with another seed.
+        let other = shards(
+            d,
+            &format!("other{count}"),
+            &csv_job(&single, &["--seed", "2"]),
+            count,
+            2,
+            &[1],
+        );
+        let mut mixed = parts.clone();
+        mixed[1] = other[0].clone();
+        refused(&mixed, &text(&other[0]), &out);
+
+        // Damaged: one byte flipped, in the sums and in the header.
+        for at in [0.5, 0.02] {
+            let damaged = d.join(format!("damaged{count}.partial"));
+            let mut bytes = std::fs::read(&parts[0]).unwrap();
+            let i = (bytes.len() as f64 * at) as usize;
+            bytes[i] ^= 0x10;
+            std::fs::write(&damaged, &bytes).unwrap();
+            let mut with_damaged = parts.clone();
+            with_damaged[0] = damaged.clone();
+            refused(&with_damaged, &text(&damaged), &out);
+        }
+        // Truncated.
+        let cut = d.join(format!("cut{count}.partial"));
+        let bytes = std::fs::read(&parts[0]).unwrap();
+        std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+        let mut with_cut = parts.clone();
+        with_cut[0] = cut.clone();
+        refused(&with_cut, &text(&cut), &out);
+
+        // And the complete set merges.
+        let good = merge(&parts, &[&out]);
+        assert!(
+            good.status.success(),
+            "{}",
+            String::from_utf8_lossy(&good.stderr)
+        );
+        std::fs::remove_file(&out).unwrap();
+    }
+}
+
+#[test]
+fn runs_that_cannot_be_sharded_are_refused_with_the_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let csv = d.join("x.csv");
+    for (extra, reason) in [
+        (vec!["--target-error", "5%"], "--target-error"),
+        (vec!["--method", "photon-map"], "photon-map"),
+        (vec!["--shard", "0/17"], "--batches 17"),
+    ] {
+        let mut args = csv_job(&csv, &extra);
+        if !extra.contains(&"--shard") {
+            args.extend(strings(&["--shard", "0/2"]));
+        }
+        args.extend(strings(&["--partial", &text(&d.join("p.partial"))]));
+        let out = detp(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{stderr}");
+        assert!(stderr.contains(reason), "'{reason}' not in: {stderr}");
+        assert!(!d.join("p.partial").exists());
+    }
+}
