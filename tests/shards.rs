@@ -351,3 +351,49 @@ fn runs_that_cannot_be_sharded_are_refused_with_the_reason() {
         assert!(!d.join("p.partial").exists());
     }
 }
+
+#[test]
+fn batch_jobs_with_a_shard_key_write_parts_that_merge_to_the_single_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let single = d.join("single.csv");
+    detp_threads(2, &csv_job(&single, &[]));
+    let jobs = d.join("jobs.toml");
+    std::fs::write(
+        &jobs,
+        format!(
+            r#"
+results = "out"
+
+[[job]]
+name = "frame"
+scene = "{}"
+samples = 200
+photons = "6e4"
+shard = ["0/2", "1/2"]
+outputs = ["irradiance.csv", "part.partial"]
+"#,
+            text(&cornell_path())
+        ),
+    )
+    .unwrap();
+    let first = detp_ok(&["batch", &text(&jobs)]);
+    assert!(String::from_utf8_lossy(&first.stdout).contains("2 done"));
+    let parts = [
+        d.join("out/frame-1_2/part.partial"),
+        d.join("out/frame-0_2/part.partial"),
+    ];
+    // A shard job writes its part only.
+    assert!(!d.join("out/frame-0_2/irradiance.csv").exists());
+    let merged = d.join("merged.csv");
+    let out = merge(&parts, &[&merged]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    same_bytes(&single, &merged);
+    // A rerun finds both parts complete.
+    let again = detp_ok(&["batch", &text(&jobs)]);
+    assert!(String::from_utf8_lossy(&again.stdout).contains("2 skipped as complete"));
+}

@@ -4,6 +4,8 @@
 //! A job is complete when its folder holds `stats.json` naming the same arguments and every
 //! output with the size it recorded. Outputs are written atomically and `stats.json` last,
 //! so a job killed midway is simply run again, and a complete one is never redone.
+//! A job with a `shard` key (`"I/N"`, or a list of them) is one shard of a run: it writes
+//! only its `.partial` output, for `detp merge` to turn into the other outputs it lists.
 
 use super::{execute, progress, Cli, Command, Failure};
 use clap::Parser;
@@ -220,15 +222,50 @@ fn read_jobs(file: &Path, table: &toml::Table) -> Result<Vec<Job>, Failure> {
     Ok(jobs)
 }
 
+impl Job {
+    /// Whether the job is one shard of a run (a `shard` key): it then writes only its
+    /// `.partial` output, and its other outputs are what `detp merge` will write.
+    fn is_shard(&self) -> bool {
+        self.arguments.iter().any(|a| a == "--shard")
+    }
+
+    /// The outputs this job itself writes.
+    fn written(&self) -> Vec<&String> {
+        self.outputs
+            .iter()
+            .filter(|o| !self.is_shard() || o.ends_with(PARTIAL))
+            .collect()
+    }
+}
+
+/// The extension of a shard's partial-sums output.
+const PARTIAL: &str = ".partial";
+
 /// The full command line of a job writing into `folder`.
 fn command_line(job: &Job, folder: &Path) -> Result<Vec<String>, String> {
     let mut line = job.arguments.clone();
     let path = |f: &String| folder.join(f).display().to_string();
+    let (partials, outputs): (Vec<&String>, Vec<&String>) =
+        job.outputs.iter().partition(|o| o.ends_with(PARTIAL));
+    match (job.is_shard(), partials.as_slice()) {
+        (true, [partial]) => line.extend(["--partial".into(), path(partial)]),
+        (true, _) => return Err("a shard job lists one .partial output, for its part".into()),
+        (false, []) => {}
+        (false, _) => return Err("a .partial output is written by a shard: add a shard key".into()),
+    }
     match job.command.as_str() {
         "render" => {
-            let exr: Vec<&String> = job.outputs.iter().filter(|o| o.ends_with(".exr")).collect();
-            let png: Vec<&String> = job.outputs.iter().filter(|o| o.ends_with(".png")).collect();
-            if exr.len() != 1 || png.len() > 1 || exr.len() + png.len() != job.outputs.len() {
+            let exr: Vec<&String> = outputs
+                .iter()
+                .copied()
+                .filter(|o| o.ends_with(".exr"))
+                .collect();
+            let png: Vec<&String> = outputs
+                .iter()
+                .copied()
+                .filter(|o| o.ends_with(".png"))
+                .collect();
+            if exr.len() != 1 || png.len() > 1 || exr.len() + png.len() != outputs.len() {
                 return Err("a render job writes one .exr and at most one .png".into());
             }
             line.extend(["--out".into(), path(exr[0])]);
@@ -237,7 +274,7 @@ fn command_line(job: &Job, folder: &Path) -> Result<Vec<String>, String> {
             }
         }
         "irradiance" => {
-            for o in &job.outputs {
+            for o in &outputs {
                 line.extend(["--out".into(), path(o)]);
             }
         }
@@ -283,7 +320,7 @@ fn complete(job: &Job, folder: &Path) -> bool {
     if stats["spec"] != json!(spec_hash(job)) {
         return false;
     }
-    job.outputs.iter().all(|o| {
+    job.written().into_iter().all(|o| {
         let recorded = stats["outputs"]
             .as_array()
             .and_then(|list| list.iter().find(|e| e["file"] == json!(o)))
@@ -349,7 +386,7 @@ fn run_job(job: &Job, folder: &Path, memory_limit: u64) -> Result<(), Failure> {
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
     let _ = std::fs::remove_file(folder.join(RUN_STATS));
     let mut outputs = Vec::new();
-    for o in &job.outputs {
+    for o in job.written() {
         let bytes = std::fs::metadata(folder.join(o))
             .map_err(|e| {
                 Failure::Internal(format!("{}: not written ({e})", folder.join(o).display()))
