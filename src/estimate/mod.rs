@@ -10,6 +10,10 @@
 //!        ─► E = E_direct + mean of the batches, se from both
 //! ```
 //!
+//! A run may be split by its batches (`partial`): [`estimate_shard`] computes one shard's
+//! batches, and [`finish`] combines the parts of all shards — or the one part of a whole
+//! run — into the estimate, so that both give the same bits.
+//!
 //! The two peers run in the same pipeline, on the same photons and direct light: the
 //! landing estimator batch by batch like DETP (its sums add up over photons), the photon
 //! map over all batches at once (its k nearest neighbours do not).
@@ -17,7 +21,8 @@
 //! With direct light by shadow rays (the default), DETP sums only segments of bounce
 //! depth ≥ 1: depth-0 segments are traced (their landing starts the path) but neither
 //! stored nor streamed. Progress goes to a callback; nothing is printed, no file is
-//! written (a ray file may be read). Imports point down: `detp`, `photon`, `embree`,
+//! written (a ray file may be read; `partial` reads and writes the shards' files for the
+//! commands). Imports point down: `detp`, `photon`, `embree`,
 //! `scene`, `geom`.
 //!
 //! ```
