@@ -382,7 +382,8 @@ struct EstimationFlags {
     target_error: Option<f64>,
     /// Interleaved photon batches (2-4096): their spread gives each point's standard
     /// error, and a shard takes whole batches, so a run split over more than 16 machines
-    /// needs more batches. Changes the standard errors' grouping, not the irradiance.
+    /// needs more batches. Changes how the standard errors are grouped, and the irradiance
+    /// only by rounding.
     #[arg(long, default_value_t = detp::detp::batches::BATCHES, value_parser = parse_batches)]
     batches: usize,
     /// Trace only shard I of N of the photons (the batches b with b mod N = I) and write

@@ -476,12 +476,12 @@ fn plan<'a>(
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Plan<'a>, EstimateError> {
     if !(2..=MAX_BATCHES).contains(&options.batches) {
-        return Err(EstimateError::Internal(format!(
+        return Err(EstimateError::Input(format!(
             "{} photon batches; a run takes 2 to {MAX_BATCHES}",
             options.batches
         )));
     }
-    let phases = PhaseClock::start();
+    let mut phases = PhaseClock::start();
     let mut notes = Vec::new();
     let mut stats = serde_json::Map::new();
     let scene_name = scene.source.display().to_string();
@@ -555,7 +555,6 @@ fn plan<'a>(
             options.radius
         )));
     }
-    let mut phases = phases;
     phases.lap("setup_seconds");
 
     let discs = points.discs(radius);
