@@ -261,7 +261,7 @@ fn missing_repeated_foreign_and_damaged_parts_are_refused_and_nothing_is_written
     let d = dir.path();
     let single = d.join("single.csv");
     let out = d.join("merged.csv");
-    for count in [2u32, 3, 4] {
+    for count in [1u32, 2, 3, 4] {
         let order: Vec<u32> = (0..count).collect();
         let parts = shards(
             d,
@@ -273,8 +273,9 @@ fn missing_repeated_foreign_and_damaged_parts_are_refused_and_nothing_is_written
         );
         let name = |i: usize| parts[i].file_name().unwrap().to_string_lossy().to_string();
 
-        // Missing: each one left out in turn.
-        for leave_out in 0..count as usize {
+        // Missing: each one left out in turn (a single shard cannot be left out: the
+        // merge needs at least one part).
+        for leave_out in (0..count as usize).filter(|_| count > 1) {
             let some: Vec<PathBuf> = (0..count as usize)
                 .filter(|&i| i != leave_out)
                 .map(|i| parts[i].clone())
@@ -286,17 +287,23 @@ fn missing_repeated_foreign_and_damaged_parts_are_refused_and_nothing_is_written
         twice.push(parts[count as usize - 1].clone());
         refused(&twice, &name(count as usize - 1), &out);
 
-        // Foreign: the same shard of a job with another seed.
+        // Foreign: a shard of a job with another seed, in place of this job's (or, for a
+        // single shard, beside it).
+        let pick = u32::from(count > 1);
         let other = shards(
             d,
             &format!("other{count}"),
             &csv_job(&single, &["--seed", "2"]),
             count,
             2,
-            &[1],
+            &[pick],
         );
         let mut mixed = parts.clone();
-        mixed[1] = other[0].clone();
+        if count == 1 {
+            mixed.push(other[0].clone());
+        } else {
+            mixed[1] = other[0].clone();
+        }
         refused(&mixed, &text(&other[0]), &out);
 
         // Damaged: one byte flipped, in the sums and in the header.
@@ -327,6 +334,28 @@ fn missing_repeated_foreign_and_damaged_parts_are_refused_and_nothing_is_written
         );
         std::fs::remove_file(&out).unwrap();
     }
+}
+
+#[test]
+fn parts_whose_points_file_changed_since_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let points = d.join("points.csv");
+    let csv = "x,y,z,nx,ny,nz\n0.2,0,0.2,0,1,0\n0.3,0,0.25,0,1,0\n";
+    std::fs::write(&points, csv).unwrap();
+    let job = strings(&[
+        "irradiance",
+        &text(&cornell_path()),
+        "--points",
+        &text(&points),
+        "--photons",
+        "6e4",
+        "--out",
+        &text(&d.join("e.csv")),
+    ]);
+    let parts = shards(d, "p", &job, 2, 2, &[0, 1]);
+    std::fs::write(&points, csv.replace("0.3,0,", "0.31,0,")).unwrap();
+    refused(&parts, &text(&parts[0]), &d.join("e.csv"));
 }
 
 #[test]
