@@ -436,12 +436,12 @@ pub fn estimate_shard(
             options.batches, shard.count
         )));
     }
-    let plan = plan(scene, bvh, points, options, shard, None, progress)?;
-    if plan.method == Method::PhotonMap {
+    if options.method == MethodChoice::Fixed(Method::PhotonMap) {
         return Err(EstimateError::Input(
             "--method photon-map: k nearest neighbours do not add up over photons, so its runs cannot be sharded".into(),
         ));
     }
+    let plan = plan(scene, bvh, points, options, shard, None, progress)?;
     trace_batches(plan, scene, bvh, points, options, shard, progress)
 }
 
