@@ -66,7 +66,8 @@ fn read_all(paths: &[PathBuf]) -> Vec<(PathBuf, Result<PartialFile, String>)> {
 fn complete_set(
     files: Vec<(PathBuf, PartialFile)>,
 ) -> Result<Vec<(PathBuf, PartialFile)>, Failure> {
-    // The job is the one most parts belong to (the first file's on a tie).
+    // The job is the one most parts belong to (the first file's on a tie, else the
+    // larger key, so that the message never depends on hashing order).
     let mut votes: HashMap<(u64, u32, usize), usize> = HashMap::new();
     for (_, f) in &files {
         *votes
@@ -80,6 +81,7 @@ fn complete_set(
             (
                 **n,
                 **key == (first.digest, first.part.shard.count, first.part.batches),
+                **key,
             )
         })
         .map(|(key, _)| *key)
