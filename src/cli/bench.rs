@@ -97,7 +97,7 @@ pub fn trace(
     println!(
         "scene {} ({} triangles), {photons} photons per run, median of {repeats} runs",
         path.display(),
-        scene.triangles.len()
+        scene.triangle_count()
     );
     println!(
         "| threads | Embree, random rays | Embree, the tracer's rays replayed | tracer, Embree rays | \

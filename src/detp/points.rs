@@ -97,12 +97,26 @@ pub fn vertices(scene: &Scene) -> Points {
 }
 
 /// `n` points uniformly distributed over the scene's surface area, with the interpolated
-/// shading normal; the same seed gives the same points.
+/// shading normal; the same seed gives the same points. Memory grows with the world
+/// mesh's triangles plus the instances, not with the instanced triangles: a point picks a
+/// world triangle or an instance by area, and within an instance a triangle by the areas
+/// it has there.
 pub fn samples(scene: &Scene, n: usize, seed: u64) -> Points {
-    let mut cdf = Vec::with_capacity(scene.triangle_count());
+    // Parts: each world-mesh triangle, then each instance whole (its first triangle id and
+    // its triangle count).
+    let mut parts: Vec<(u32, u32)> = (0..scene.triangles.len() as u32).map(|t| (t, 1)).collect();
+    let mut first = scene.triangles.len() as u32;
+    for mesh in &scene.instanced {
+        for _ in &mesh.transforms {
+            parts.push((first, mesh.triangles.len() as u32));
+            first += mesh.triangles.len() as u32;
+        }
+    }
+    let area_of = |t: u32| f64::from(scene.triangle_area_normal(t).0);
+    let mut cdf = Vec::with_capacity(parts.len());
     let mut total = 0.0f64;
-    for t in 0..scene.triangle_count() as u32 {
-        total += f64::from(scene.triangle_area_normal(t).0);
+    for &(first, count) in &parts {
+        total += (first..first + count).map(area_of).sum::<f64>();
         cdf.push(total);
     }
     let mut points = Points::default();
@@ -112,8 +126,25 @@ pub fn samples(scene: &Scene, n: usize, seed: u64) -> Points {
     for i in 0..n as u64 {
         let mut rng = PhotonRng::for_photon(seed ^ 0x5A4D_504C_4553, i);
         let u = rng.uniform_f64() * total;
-        let t = cdf.partition_point(|&c| c <= u).min(cdf.len() - 1);
-        let [a, b, c] = scene.triangle_vertices(t as u32);
+        let k = cdf.partition_point(|&c| c <= u).min(cdf.len() - 1);
+        let (first, count) = parts[k];
+        let t = if count == 1 {
+            first
+        } else {
+            // Within the instance, by the areas its transform gives.
+            let below = if k == 0 { 0.0 } else { cdf[k - 1] };
+            let mut left = u - below;
+            let mut pick = first + count - 1;
+            for t in first..first + count {
+                left -= area_of(t);
+                if left < 0.0 {
+                    pick = t;
+                    break;
+                }
+            }
+            pick
+        };
+        let [a, b, c] = scene.triangle_vertices(t);
         let su = rng.uniform().sqrt();
         let v = rng.uniform();
         let (w0, w1, w2) = (1.0 - su, su * (1.0 - v), su * v);
@@ -122,7 +153,7 @@ pub fn samples(scene: &Scene, n: usize, seed: u64) -> Points {
         points.world.push(p.as_dvec3() + scene.origin);
         points
             .normals
-            .push(scene.shading_normal(t as u32, Vec3::new(w0, w1, w2)));
+            .push(scene.shading_normal(t, Vec3::new(w0, w1, w2)));
     }
     points
 }
