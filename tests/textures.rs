@@ -559,3 +559,63 @@ fn a_blended_card_lets_through_one_minus_its_alpha() {
         );
     }
 }
+
+#[test]
+fn a_render_shows_texture_detail_over_smooth_irradiance() {
+    let dir = tempfile::tempdir().unwrap();
+    // A 2 m floor under a straight-down 100 W/m² sun, its texture grey (sRGB 128) on the
+    // half u < 0.5 and white on the other (nearest): the irradiance is 100 W/m² everywhere,
+    // so each pixel that sees the floor shows 100·ρ/π W/(m²·sr) by its texel alone — even
+    // when DETP ran at the 4 vertices only. The background reads 0.
+    let doc = scene_of_quads(
+        &[(0.0, 1.0, false, 0)],
+        json!([{"name": "floor", "pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]),
+        json!([{"uri": png_data_uri(2, 1, &[[128, 128, 128, 255], [255, 255, 255, 255]])}]),
+        json!([{"type": "directional", "intensity": 100.0}]),
+    );
+    let scene = write_json(dir.path(), "floor.gltf", &doc);
+    let grey = 100.0 * srgb_to_linear(128) as f32 / std::f32::consts::PI;
+    for at_pixels in [false, true] {
+        let out = dir.path().join("floor.exr");
+        let mut args = vec![
+            "render",
+            scene.to_str().unwrap(),
+            "--width",
+            "48",
+            "--height",
+            "48",
+            "--photons",
+            "1e4",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if at_pixels {
+            args.push("--at-pixels");
+        }
+        detp_ok(&args);
+        let image = common::exr_reader::read(&std::fs::read(&out).unwrap());
+        let lit = 100.0 / std::f32::consts::PI;
+        let (mut dark, mut bright, mut floor) = (0, 0, 0);
+        for &r in &image.channels["R"] {
+            if r == 0.0 {
+                continue;
+            }
+            floor += 1;
+            if (r - grey).abs() < 1e-2 * grey {
+                dark += 1;
+            } else if (r - lit).abs() < 1e-2 * lit {
+                bright += 1;
+            }
+        }
+        // Edge pixels average both texels (a box filter over their samples).
+        let seen = dark + bright;
+        assert!(
+            seen * 10 > floor * 9 && floor > 100,
+            "at pixels {at_pixels}: {dark} grey and {bright} white of {floor} floor pixels"
+        );
+        assert!(
+            dark > seen / 4 && bright > seen / 4,
+            "at pixels {at_pixels}: {dark} dark, {bright} bright"
+        );
+    }
+}

@@ -257,27 +257,6 @@ impl Scene {
         }
     }
 
-    /// The fraction of light the surface stops at barycentric (`u`, `v`): 1 for opaque
-    /// materials, 0 or 1 by the cutoff for MASK, the base colour's alpha for BLEND.
-    pub fn coverage_at(&self, triangle: u32, u: f32, v: f32) -> f32 {
-        match self.material_of(triangle).alpha_mode {
-            AlphaMode::Opaque => 1.0,
-            AlphaMode::Mask { cutoff } => {
-                if self.base_colour_at(triangle, u, v).w >= cutoff {
-                    1.0
-                } else {
-                    0.0
-                }
-            }
-            AlphaMode::Blend => self.base_colour_at(triangle, u, v).w.clamp(0.0, 1.0),
-        }
-    }
-
-    /// Whether any triangle's material can let light through (alpha MASK or BLEND).
-    pub fn has_cutouts(&self) -> bool {
-        self.uses_material(|m| m.alpha_mode != AlphaMode::Opaque)
-    }
-
     /// Whether any triangle's material covers partly (BLEND), so that whether a ray passes
     /// is random and a shadow ray's answer must be averaged.
     pub fn has_partial_coverage(&self) -> bool {
