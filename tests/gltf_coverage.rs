@@ -40,7 +40,7 @@ fn document() -> (serde_json::Value, Vec<u8>) {
     let mut bin = Vec::new();
     let mut views = Vec::new();
     let mut add = |bin: &mut Vec<u8>, bytes: Vec<u8>| {
-        while bin.len() % 4 != 0 {
+        while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
         views.push(json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()}));

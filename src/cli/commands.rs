@@ -135,14 +135,21 @@ pub fn info(path: &Path, allow_external_files: bool) -> Result<(), Failure> {
     println!("dropped    {} degenerate triangles, {} with non-finite vertices, {} lights, {} non-finite values",
         r.degenerate_triangles, r.non_finite_triangles, r.dropped_lights, r.non_finite_values);
     println!(
-        "replaced   {} missing or invalid normals by geometric normals",
-        r.replaced_normals
+        "replaced   {} missing or invalid normals by geometric normals, {} non-finite texture \
+         coordinates or vertex colours by defaults",
+        r.replaced_normals, r.replaced_vertex_values
     );
     println!(
         "ignored    {} non-triangle primitives, {} materials' textures (factors used), {} light ranges; \
          metallic/roughness (surfaces are Lambertian)",
         r.non_triangle_primitives, r.ignored_textures, r.ignored_light_ranges
     );
+    if !r.ignored_extensions.is_empty() {
+        println!(
+            "ignored extensions: {} (optional; detp reads the scene without them)",
+            r.ignored_extensions.join(", ")
+        );
+    }
     Ok(())
 }
 

@@ -97,7 +97,7 @@ impl GltfDocument {
         let mut views = Vec::new();
         let mut accessors = Vec::new();
         let mut push_view = |bin: &mut Vec<u8>, bytes: Vec<u8>, target: u32| {
-            while bin.len() % 4 != 0 {
+            while !bin.len().is_multiple_of(4) {
                 bin.push(0);
             }
             views.push(json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len(), "target": target}));
@@ -222,7 +222,7 @@ impl GltfDocument {
                 "rotation": rotation.to_array(), "camera": i}),
             );
         }
-        while bin.len() % 4 != 0 {
+        while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
         let mut roots: Vec<usize> = (0..nodes.len()).collect();

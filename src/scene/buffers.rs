@@ -1,7 +1,8 @@
 //! Resolves a glTF file's buffers: the GLB binary chunk, base64 `data:` URIs, and files
 //! beside the scene. Refuses network URIs (never fetched) and paths that leave the
 //! scene's folder unless explicitly allowed, and checks declared sizes against what is
-//! really there before allocating.
+//! really there before allocating. An `EXT_meshopt_compression` fallback buffer is not
+//! read: only compressed views refer to it, and it may have no data at all.
 
 use super::SceneError;
 use base64::Engine;
@@ -18,6 +19,10 @@ pub fn load_buffers(
     let mut blob = blob;
     let mut buffers = Vec::new();
     for buffer in document.buffers() {
+        if super::meshopt::is_fallback(&buffer) {
+            buffers.push(Vec::new());
+            continue;
+        }
         let declared = buffer.length();
         let what = format!("buffer {}", buffer.index());
         let data = match buffer.source() {

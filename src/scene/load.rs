@@ -2,16 +2,21 @@
 //!
 //! The node hierarchy is walked in f64, every mesh primitive in TRIANGLES, TRIANGLE_STRIP
 //! or TRIANGLE_FAN mode (indexed or not) becomes world-space triangles, and whatever is
-//! degenerate or non-finite is dropped and counted in the [`LoadReport`]. Accessors are
-//! checked against their buffers before they are read, so a malformed file is an error
-//! naming the file, never a panic or an out-of-bounds read.
+//! degenerate or non-finite is dropped and counted in the [`LoadReport`]. Vertex
+//! attributes (positions, normals, two texture coordinate sets, a vertex colour) are read
+//! by `accessor.rs`, quantized or `EXT_meshopt_compression`-compressed, and checked against
+//! their buffers before they are read, so a malformed file is an error naming the file,
+//! never a panic or an out-of-bounds read. A file that requires an extension detp does not
+//! read is refused, naming it.
 
+use super::accessor::{Attribute, Reader, Views};
 use super::buffers::load_buffers;
+use super::{extensions, meshopt};
 use super::{Camera, Light, LightKind, LoadReport, Material, Projection, Scene, SceneError};
 use crate::geom::Aabb;
-use glam::{DMat3, DMat4, DVec3, Vec3};
-use gltf::accessor::{DataType, Dimensions};
+use glam::{DMat3, DMat4, DVec3, Vec2, Vec3, Vec4};
 use gltf::mesh::Mode;
+use gltf::Semantic;
 use std::path::Path;
 
 /// Choices the caller makes about what a scene file may do.
@@ -26,6 +31,12 @@ struct Gathered {
     positions: Vec<DVec3>,
     /// Shading normal per vertex, when the file gives a usable one.
     normals: Vec<Option<DVec3>>,
+    /// Texture coordinate sets 0 and 1 per vertex; empty until a primitive has either, then
+    /// zero for the vertices of primitives without.
+    texcoords: Vec<[Vec2; 2]>,
+    /// Vertex colour (linear RGBA) per vertex; empty until a primitive has one, then white
+    /// for the vertices of primitives without.
+    colors: Vec<Vec4>,
     triangles: Vec<[u32; 3]>,
     triangle_materials: Vec<u32>,
 }
@@ -43,9 +54,24 @@ pub fn load_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Sc
     check_glb_header(path, bytes)?;
     let gltf::Gltf { document, blob } = gltf::Gltf::from_slice_without_validation(bytes)
         .map_err(|e| SceneError::new(path, format!("not a valid glTF 2.0 file ({e})")))?;
+    extensions::check_required(path, &document)?;
     validate(path, &document)?;
     let buffers = load_buffers(path, &document, blob, options.allow_external_files)?;
-    let mut report = LoadReport::default();
+    let decoded = meshopt::decode_views(path, &document, &buffers)?;
+    let fallback = document
+        .buffers()
+        .map(|b| meshopt::is_fallback(&b))
+        .collect();
+    let views = Views::new(&buffers, decoded, fallback);
+    let reader = Reader {
+        path,
+        views: &views,
+        quantized: extensions::quantized(&document),
+    };
+    let mut report = LoadReport {
+        ignored_extensions: extensions::ignored(&document),
+        ..LoadReport::default()
+    };
 
     let mut materials: Vec<Material> = document
         .materials()
@@ -67,6 +93,8 @@ pub fn load_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Sc
     let mut gathered = Gathered {
         positions: Vec::new(),
         normals: Vec::new(),
+        texcoords: Vec::new(),
+        colors: Vec::new(),
         triangles: Vec::new(),
         triangle_materials: Vec::new(),
     };
@@ -93,10 +121,9 @@ pub fn load_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Sc
         if let Some(mesh) = node.mesh() {
             for primitive in mesh.primitives() {
                 gather_primitive(
-                    path,
+                    &reader,
                     &primitive,
                     &world,
-                    &buffers,
                     default_material,
                     &mut gathered,
                     &mut report,
@@ -143,9 +170,11 @@ fn check_glb_header(path: &Path, bytes: &[u8]) -> Result<(), SceneError> {
     }
 }
 
-/// The glTF crate's validation, less its checks of POSITION `min`/`max`: many exporters
-/// omit them or write them wrong (non-finite with broken vertices), and detp computes its
-/// own bounds from the vertices it keeps. Every other violation is an error, listed.
+/// The glTF crate's validation, less its checks of POSITION `min`/`max` (many exporters
+/// omit them or write them wrong — non-finite with broken vertices — and detp computes its
+/// own bounds from the vertices it keeps) and of `extensionsRequired` (the crate knows
+/// none of the mesh extensions; `extensions::check_required` has refused the ones detp
+/// does not read). Every other violation is an error, listed.
 fn validate(path: &Path, document: &gltf::Document) -> Result<(), SceneError> {
     use gltf::json::validation::Validate;
     let root = document.as_json();
@@ -171,7 +200,8 @@ fn validate(path: &Path, document: &gltf::Document) -> Result<(), SceneError> {
     root.validate(root, gltf::json::Path::new, &mut |at, error| {
         let at = at();
         let bounds = at.as_str().ends_with(".min") || at.as_str().ends_with(".max");
-        if !bounds {
+        let required = at.as_str().starts_with("extensionsRequired");
+        if !bounds && !required {
             problems.push(format!("{at}: {error}"));
         }
     });
@@ -324,98 +354,15 @@ fn read_camera(camera: &gltf::Camera, world: &DMat4, report: &mut LoadReport) ->
     })
 }
 
-/// Checks that an accessor's bytes lie inside its buffer view and buffer, and that it has
-/// the element type the caller will read.
-fn check_accessor(
-    path: &Path,
-    accessor: &gltf::Accessor,
-    buffers: &[Vec<u8>],
-    expected: &[(DataType, Dimensions)],
-    what: &str,
-) -> Result<(), SceneError> {
-    let err = |problem: String| {
-        SceneError::new(
-            path,
-            format!("accessor {} ({what}): {problem}", accessor.index()),
-        )
-    };
-    let kind = (accessor.data_type(), accessor.dimensions());
-    if !expected.contains(&kind) {
-        return Err(err(format!(
-            "has component type {:?} {:?}, expected one of {:?}",
-            kind.0, kind.1, expected
-        )));
-    }
-    let check_view = |view: &gltf::buffer::View, offset: usize, count: usize, element: usize| {
-        let buffer_len = buffers[view.buffer().index()].len();
-        let view_end = view.offset().checked_add(view.length());
-        if view_end.is_none_or(|end| end > buffer_len) {
-            return Err(err(format!(
-                "buffer view {} (bytes {}..+{}) runs past the {buffer_len} bytes of buffer {}",
-                view.index(),
-                view.offset(),
-                view.length(),
-                view.buffer().index()
-            )));
-        }
-        if count == 0 {
-            return Ok(());
-        }
-        let stride = view.stride().unwrap_or(element);
-        let need = stride
-            .checked_mul(count - 1)
-            .and_then(|n| n.checked_add(element))
-            .and_then(|n| n.checked_add(offset));
-        if need.is_none_or(|n| n > view.length()) {
-            return Err(err(format!(
-                "{count} elements from byte {offset} do not fit in buffer view {} ({} bytes)",
-                view.index(),
-                view.length()
-            )));
-        }
-        Ok(())
-    };
-    let count = accessor.count();
-    match accessor.view() {
-        Some(view) => check_view(&view, accessor.offset(), count, accessor.size())?,
-        None if accessor.sparse().is_none() => {
-            return Err(err("has neither a buffer view nor sparse values".into()));
-        }
-        None => {}
-    }
-    if let Some(sparse) = accessor.sparse() {
-        let indices = sparse.indices();
-        let index_size = match indices.index_type() {
-            gltf::accessor::sparse::IndexType::U8 => 1,
-            gltf::accessor::sparse::IndexType::U16 => 2,
-            gltf::accessor::sparse::IndexType::U32 => 4,
-        };
-        check_view(
-            &indices.view(),
-            indices.offset(),
-            sparse.count(),
-            index_size,
-        )?;
-        let values = sparse.values();
-        check_view(
-            &values.view(),
-            values.offset(),
-            sparse.count(),
-            accessor.size(),
-        )?;
-    }
-    Ok(())
-}
-
 fn gather_primitive(
-    path: &Path,
+    reader: &Reader,
     primitive: &gltf::Primitive,
     world: &DMat4,
-    buffers: &[Vec<u8>],
     default_material: u32,
     out: &mut Gathered,
     report: &mut LoadReport,
 ) -> Result<(), SceneError> {
+    let path = reader.path;
     let mode = primitive.mode();
     if !matches!(
         mode,
@@ -425,65 +372,36 @@ fn gather_primitive(
         return Ok(());
     }
     let position_accessor = primitive
-        .get(&gltf::Semantic::Positions)
+        .get(&Semantic::Positions)
         .ok_or_else(|| SceneError::new(path, "a mesh primitive has no POSITION attribute"))?;
-    let float3 = [(DataType::F32, Dimensions::Vec3)];
-    check_accessor(path, &position_accessor, buffers, &float3, "POSITION")?;
-    let normal_accessor = primitive.get(&gltf::Semantic::Normals);
-    if let Some(a) = &normal_accessor {
-        check_accessor(path, a, buffers, &float3, "NORMAL")?;
-    }
-    if let Some(a) = primitive.indices() {
-        let scalars = [
-            (DataType::U8, Dimensions::Scalar),
-            (DataType::U16, Dimensions::Scalar),
-            (DataType::U32, Dimensions::Scalar),
-        ];
-        check_accessor(path, &a, buffers, &scalars, "indices")?;
-    }
-    // An empty accessor yields no triangles; the crate's reader cannot take count 0
-    // (it computes count − 1 unchecked: found by fuzzing).
-    let empty_indices = primitive.indices().is_some_and(|a| a.count() == 0);
-    if position_accessor.count() == 0 || empty_indices {
-        return Ok(());
-    }
-    if normal_accessor
-        .as_ref()
-        .is_some_and(|a| a.count() != position_accessor.count())
-    {
-        return Err(SceneError::new(
-            path,
-            "a primitive's NORMAL and POSITION counts differ",
-        ));
-    }
-    let reader = primitive.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
-    let unreadable =
-        |what: &str| SceneError::new(path, format!("cannot read the {what} of a mesh primitive"));
-    let local_positions: Vec<[f32; 3]> = reader
-        .read_positions()
-        .ok_or_else(|| unreadable("positions"))?
-        .collect();
-    let local_normals: Option<Vec<[f32; 3]>> = match normal_accessor {
-        Some(_) => Some(
-            reader
-                .read_normals()
-                .ok_or_else(|| unreadable("normals"))?
-                .collect(),
-        ),
-        None => None,
+    let local_positions = reader.floats(&position_accessor, Attribute::Position)?;
+    let vertex_count = position_accessor.count();
+    // Another attribute's values, flat, with its component count.
+    let attribute = |semantic: Semantic, what: Attribute| {
+        let Some(accessor) = primitive.get(&semantic) else {
+            return Ok(None);
+        };
+        let values = reader.floats(&accessor, what)?;
+        if accessor.count() != vertex_count {
+            return Err(SceneError::new(
+                path,
+                format!(
+                    "a primitive's {semantic:?} and POSITION counts differ ({} and \
+                     {vertex_count})",
+                    accessor.count()
+                ),
+            ));
+        }
+        Ok(Some((values, accessor.dimensions().multiplicity())))
     };
-    if local_normals
-        .as_ref()
-        .is_some_and(|n| n.len() != local_positions.len())
-    {
-        return Err(SceneError::new(
-            path,
-            "a primitive's NORMAL and POSITION counts differ",
-        ));
-    }
-    let vertex_count = local_positions.len();
-    let indices: Vec<u32> = match reader.read_indices() {
-        Some(indices) => indices.into_u32().collect(),
+    let local_normals = attribute(Semantic::Normals, Attribute::Normal)?;
+    let uv = [
+        attribute(Semantic::TexCoords(0), Attribute::TexCoord(0))?,
+        attribute(Semantic::TexCoords(1), Attribute::TexCoord(1))?,
+    ];
+    let color = attribute(Semantic::Colors(0), Attribute::Color)?;
+    let indices: Vec<u32> = match primitive.indices() {
+        Some(accessor) => reader.indices(&accessor)?,
         None => (0..vertex_count as u32).collect(),
     };
     if let Some(bad) = indices.iter().find(|&&i| i as usize >= vertex_count) {
@@ -493,30 +411,124 @@ fn gather_primitive(
         ));
     }
 
-    let base = out.positions.len() as u32;
+    let base = out.positions.len();
+    // Once any primitive has the attribute, every vertex gets a value.
+    let with_texcoords = uv.iter().any(Option::is_some) || !out.texcoords.is_empty();
+    let with_colors = color.is_some() || !out.colors.is_empty();
+    if with_texcoords {
+        out.texcoords.resize(base, [Vec2::ZERO; 2]);
+    }
+    if with_colors {
+        out.colors.resize(base, Vec4::ONE);
+    }
     let normal_matrix = DMat3::from_mat4(*world).inverse().transpose();
-    for (i, p) in local_positions.iter().enumerate() {
-        let p = DVec3::from(p.map(f64::from));
+    for (i, p) in local_positions.chunks_exact(3).enumerate() {
+        let p = DVec3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
         out.positions.push(world.transform_point3(p));
         let n = local_normals
             .as_ref()
-            .map(|normals| {
-                (normal_matrix * DVec3::from(normals[i].map(f64::from))).normalize_or_zero()
+            .map(|(normals, _)| {
+                let n = &normals[3 * i..3 * i + 3];
+                let n = DVec3::new(f64::from(n[0]), f64::from(n[1]), f64::from(n[2]));
+                (normal_matrix * n).normalize_or_zero()
             })
             .filter(|n| n.is_finite() && *n != DVec3::ZERO);
         out.normals.push(n);
+        if with_texcoords {
+            let set = |s: &Option<(Vec<f32>, usize)>, report: &mut LoadReport| {
+                s.as_ref().map_or(Vec2::ZERO, |(v, _)| {
+                    let t = Vec2::new(v[2 * i], v[2 * i + 1]);
+                    if t.is_finite() {
+                        t
+                    } else {
+                        report.replaced_vertex_values += 1;
+                        Vec2::ZERO
+                    }
+                })
+            };
+            out.texcoords
+                .push([set(&uv[0], report), set(&uv[1], report)]);
+        }
+        if with_colors {
+            let c = color.as_ref().map_or(Vec4::ONE, |(v, components)| {
+                let c = &v[components * i..components * (i + 1)];
+                let c = Vec4::new(c[0], c[1], c[2], c.get(3).copied().unwrap_or(1.0));
+                if c.is_finite() {
+                    c
+                } else {
+                    report.replaced_vertex_values += 1;
+                    Vec4::ONE
+                }
+            });
+            out.colors.push(c);
+        }
     }
     let flip = DMat3::from_mat4(*world).determinant() < 0.0;
     let material = primitive
         .material()
         .index()
         .map_or(default_material, |i| i as u32);
-    for tri in assemble_triangles(mode, &indices) {
-        let tri = if flip { [tri[0], tri[2], tri[1]] } else { tri };
+    let mut triangles = assemble_triangles(mode, &indices);
+    if flip {
+        for tri in &mut triangles {
+            tri.swap(1, 2);
+        }
+    }
+    if local_normals.is_none() {
+        split_creases(&mut triangles, base, out);
+    }
+    let base = base as u32;
+    for tri in triangles {
         out.triangles.push(tri.map(|i| base + i));
         out.triangle_materials.push(material);
     }
     Ok(())
+}
+
+/// Unit normals closer than this (cosine) face the same way.
+const SAME_FACING: f64 = 0.99999;
+
+/// A primitive without normals is flat-shaded (glTF 2.0, "Meshes"): a vertex that
+/// triangles facing different ways share (gltfpack welds them, for one) gets a copy per
+/// facing, so that the geometric normal `finish` gives each copy is its triangles' own.
+/// `triangles` index the primitive's vertices, which start at `base` in `out`.
+fn split_creases(triangles: &mut [[u32; 3]], base: usize, out: &mut Gathered) {
+    let vertex_count = out.positions.len() - base;
+    let mut facing: Vec<Option<DVec3>> = vec![None; vertex_count];
+    let mut copies: std::collections::HashMap<u32, Vec<(DVec3, u32)>> = Default::default();
+    for tri in triangles {
+        let [a, b, c] = tri.map(|i| out.positions[base + i as usize]);
+        let n = (b - a).cross(c - a).normalize_or_zero();
+        if n == DVec3::ZERO {
+            continue; // degenerate or non-finite: `finish` drops it
+        }
+        for v in tri.iter_mut() {
+            match facing[*v as usize] {
+                None => facing[*v as usize] = Some(n),
+                Some(m) if m.dot(n) > SAME_FACING => {}
+                Some(_) => {
+                    let list = copies.entry(*v).or_default();
+                    *v = match list.iter().find(|(m, _)| m.dot(n) > SAME_FACING) {
+                        Some(&(_, copy)) => copy,
+                        None => {
+                            let original = base + *v as usize;
+                            let copy = (out.positions.len() - base) as u32;
+                            out.positions.push(out.positions[original]);
+                            out.normals.push(None);
+                            if !out.texcoords.is_empty() {
+                                out.texcoords.push(out.texcoords[original]);
+                            }
+                            if !out.colors.is_empty() {
+                                out.colors.push(out.colors[original]);
+                            }
+                            list.push((n, copy));
+                            copy
+                        }
+                    };
+                }
+            }
+        }
+    }
 }
 
 /// Triangles of a primitive by the glTF 2.0 rules for each topology.
@@ -551,9 +563,18 @@ fn finish(
     let Gathered {
         positions,
         normals,
+        mut texcoords,
+        mut colors,
         triangles,
         triangle_materials,
     } = gathered;
+    // Vertices after the last primitive with the attribute have the default too.
+    if !texcoords.is_empty() {
+        texcoords.resize(positions.len(), [Vec2::ZERO; 2]);
+    }
+    if !colors.is_empty() {
+        colors.resize(positions.len(), Vec4::ONE);
+    }
     let mut kept = Vec::with_capacity(triangles.len());
     for (t, tri) in triangles.iter().enumerate() {
         let [a, b, c] = tri.map(|i| positions[i as usize]);
@@ -650,8 +671,8 @@ fn finish(
         positions: new_positions,
         normals: new_normals,
         triangles: new_triangles,
-        texcoords: Vec::new(),
-        colors: Vec::new(),
+        texcoords: compact(&texcoords, &used),
+        colors: compact(&colors, &used),
         triangle_materials: new_materials,
         materials,
         lights,
@@ -659,6 +680,14 @@ fn finish(
         bounds,
         report,
     }
+}
+
+/// The values of the kept vertices, in their new order (empty stays empty).
+fn compact<T: Copy>(values: &[T], used: &[u32]) -> Vec<T> {
+    if values.is_empty() {
+        return Vec::new();
+    }
+    used.iter().map(|&i| values[i as usize]).collect()
 }
 
 #[cfg(test)]

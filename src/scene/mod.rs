@@ -8,8 +8,11 @@
 //! radiance in W/(m²·sr), all linear RGB. This module reads files and builds the model; it
 //! knows nothing of Embree, photons or discs.
 
+mod accessor;
 mod buffers;
+mod extensions;
 mod load;
+mod meshopt;
 mod refine;
 
 pub use load::{load, load_bytes, LoadOptions};
@@ -121,6 +124,11 @@ pub struct LoadReport {
     pub dropped_lights: usize,
     /// Point and spot lights whose `range` cut-off was ignored (transport is physical).
     pub ignored_light_ranges: usize,
+    /// Non-finite texture coordinates (replaced by 0) and vertex colours (replaced by
+    /// white), counted per component.
+    pub replaced_vertex_values: usize,
+    /// Extensions the file uses (optionally) that detp does not read, in the file's order.
+    pub ignored_extensions: Vec<String>,
 }
 
 /// A scene ready for light transport.

@@ -1,7 +1,7 @@
 //! Finer copies of a scene's triangles, for outputs that carry values per vertex (a lit
 //! glTF): each triangle is cut into an n × n barycentric grid, n chosen so that no edge is
 //! longer than the length asked for. The surface is unchanged: the new vertices lie on the
-//! old triangles, with interpolated shading normals.
+//! old triangles, with interpolated shading normals, texture coordinates and vertex colours.
 //!
 //! Vertices on an edge are shared with the triangle across it when both choose the same n
 //! (always for the two halves of a quad, whose diagonal is both triangles' longest edge);
@@ -70,6 +70,15 @@ impl Scene {
                                 out.positions
                                     .push(corners[0] * w.x + corners[1] * w.y + corners[2] * w.z);
                                 out.normals.push(self.shading_normal(t as u32, w));
+                                if !self.texcoords.is_empty() {
+                                    let [a, b, c] = tri.map(|v| self.texcoords[v as usize]);
+                                    out.texcoords
+                                        .push([0, 1].map(|s| a[s] * w.x + b[s] * w.y + c[s] * w.z));
+                                }
+                                if !self.colors.is_empty() {
+                                    let [a, b, c] = tri.map(|v| self.colors[v as usize]);
+                                    out.colors.push(a * w.x + b * w.y + c * w.z);
+                                }
                                 (out.positions.len() - 1) as u32
                             };
                             match on_edge {
