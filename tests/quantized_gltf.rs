@@ -668,3 +668,45 @@ fn non_finite_texture_coordinates_and_colours_are_replaced_and_counted() {
     assert_eq!(scene.colors[1], Vec4::ONE);
     assert_eq!(scene.texcoords[2][0], Vec2::new(1.0, 1.0));
 }
+
+#[test]
+fn a_welded_cube_without_normals_is_flat_shaded() {
+    // gltfpack welds the corners of a mesh without normals; glTF says such a mesh is
+    // flat-shaded, so each corner must become one vertex per face, with the face's normal.
+    let dir = tempfile::tempdir().unwrap();
+    let mut doc = Doc::default();
+    let corners: Vec<f32> = (0..8)
+        .flat_map(|i| [(i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32])
+        .collect();
+    // Two outward triangles per face, over the 8 shared corners.
+    let faces: [[i64; 4]; 6] = [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ];
+    let indices: Vec<i64> = faces
+        .iter()
+        .flat_map(|f| [f[0], f[1], f[2], f[0], f[2], f[3]])
+        .collect();
+    let position = doc.packed(&floats(&corners), F32, false, 8, "VEC3");
+    let index = doc.packed(&encode(&indices, U16), U16, false, 36, "SCALAR");
+    let doc = doc.finish(json!({"POSITION": position}), Some(index), json!({}), &[]);
+    let scene = load_doc(dir.path(), "cube.gltf", &doc);
+    assert_eq!(scene.triangles.len(), 12);
+    assert_eq!(scene.positions.len(), 24, "4 corners per face");
+    for t in 0..12 {
+        let (_, face) = scene.triangle_area_normal(t);
+        assert!((face.length() - 1.0).abs() < 1e-6 && face.abs().max_element() > 0.999);
+        for v in scene.triangles[t as usize] {
+            assert!(
+                (scene.normals[v as usize] - face).length() < 1e-6,
+                "triangle {t}: vertex normal {:?}, face {face:?}",
+                scene.normals[v as usize]
+            );
+        }
+    }
+    assert_eq!(scene.report.replaced_normals, 24);
+}

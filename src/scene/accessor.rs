@@ -76,7 +76,7 @@ pub(super) enum Attribute {
 }
 
 impl Attribute {
-    fn name(self) -> String {
+    pub(super) fn name(self) -> String {
         match self {
             Attribute::Position => "POSITION".into(),
             Attribute::Normal => "NORMAL".into(),

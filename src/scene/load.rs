@@ -386,8 +386,8 @@ fn gather_primitive(
             return Err(SceneError::new(
                 path,
                 format!(
-                    "a primitive's {semantic:?} and POSITION counts differ ({} and \
-                     {vertex_count})",
+                    "a primitive's {} and POSITION counts differ ({} and {vertex_count})",
+                    what.name(),
                     accessor.count()
                 ),
             ));
@@ -485,8 +485,9 @@ fn gather_primitive(
     Ok(())
 }
 
-/// Unit normals closer than this (cosine) face the same way.
-const SAME_FACING: f64 = 0.99999;
+/// Unit normals closer than this (cos 1°) face the same way: a measured quad bent by half
+/// a degree (the Cornell box's left wall) or quantization noise is no crease.
+const SAME_FACING: f64 = 0.999_847_7;
 
 /// A primitive without normals is flat-shaded (glTF 2.0, "Meshes"): a vertex that
 /// triangles facing different ways share (gltfpack welds them, for one) gets a copy per

@@ -10,9 +10,10 @@ use std::path::Path;
 pub(super) const EXTENSION: &str = "EXT_meshopt_compression";
 
 /// Most bytes one compressed byte may decode to: the vertex codec spends at least 2 bits
-/// per 16 bytes and the index codecs at least 4 bits per triangle or a byte per index, so
-/// a larger claim is a lie, and allocating it a memory bomb.
-const MAX_EXPANSION: usize = 256;
+/// per byte of the stride per block of 256 vertices (version 1's zero encoding), the index
+/// codecs at least a byte per triangle or per index, so a larger claim is a lie, and
+/// allocating it a memory bomb.
+const MAX_EXPANSION: usize = 1024;
 
 /// Whether a buffer is a compression fallback: referred to only by compressed views and
 /// possibly without data.
@@ -100,7 +101,7 @@ fn decode_view(
             view.length()
         ));
     }
-    if view.length() > MAX_EXPANSION * length + 4096 {
+    if view.length() > MAX_EXPANSION.saturating_mul(length).saturating_add(4096) {
         return Err(format!(
             "{length} compressed bytes cannot hold the {} bytes the view declares",
             view.length()

@@ -125,7 +125,7 @@ pub struct LoadReport {
     /// Point and spot lights whose `range` cut-off was ignored (transport is physical).
     pub ignored_light_ranges: usize,
     /// Non-finite texture coordinates (replaced by 0) and vertex colours (replaced by
-    /// white), counted per component.
+    /// white), one per vertex and attribute.
     pub replaced_vertex_values: usize,
     /// Extensions the file uses (optionally) that detp does not read, in the file's order.
     pub ignored_extensions: Vec<String>,
