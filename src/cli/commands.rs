@@ -205,14 +205,21 @@ pub fn info(path: &Path, flags: &LoadFlags) -> Result<(), Failure> {
     println!("dropped    {} degenerate triangles, {} with non-finite vertices, {} lights, {} non-finite values",
         r.degenerate_triangles, r.non_finite_triangles, r.dropped_lights, r.non_finite_values);
     println!(
-        "replaced   {} missing or invalid normals by geometric normals",
-        r.replaced_normals
+        "replaced   {} missing or invalid normals by geometric normals, {} non-finite texture \
+         coordinates or vertex colours by defaults",
+        r.replaced_normals, r.replaced_vertex_values
     );
     println!(
         "ignored    {} non-triangle primitives, {} light ranges; metallic/roughness and normal \
          maps (surfaces are Lambertian)",
         r.non_triangle_primitives, r.ignored_light_ranges
     );
+    if !r.ignored_extensions.is_empty() {
+        println!(
+            "ignored extensions: {} (optional; detp reads the scene without them)",
+            r.ignored_extensions.join(", ")
+        );
+    }
     Ok(())
 }
 

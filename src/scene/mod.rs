@@ -10,11 +10,14 @@
 //! radiance in W/(m²·sr), all linear RGB. This module reads files and builds the model; it
 //! knows nothing of Embree, photons or discs.
 
+mod accessor;
 mod buffers;
 mod emissive;
+mod extensions;
 mod images;
 mod instances;
 mod load;
+mod meshopt;
 mod refine;
 mod texture;
 
@@ -146,6 +149,11 @@ pub struct LoadReport {
     pub dropped_lights: usize,
     /// Point and spot lights whose `range` cut-off was ignored (transport is physical).
     pub ignored_light_ranges: usize,
+    /// Non-finite texture coordinates (replaced by 0) and vertex colours (replaced by
+    /// white), one per vertex and attribute.
+    pub replaced_vertex_values: usize,
+    /// Extensions the file uses (optionally) that detp does not read, in the file's order.
+    pub ignored_extensions: Vec<String>,
 }
 
 /// A uniform sky: the same radiance from every direction above the horizon (the XZ plane;
