@@ -155,8 +155,15 @@ fn same_cycle(a: &[DVec3; 3], b: &[DVec3; 3]) -> bool {
 
 fn check(path: &Path) {
     let scene = load(path, &LoadOptions::default()).unwrap_or_else(|e| panic!("{e}"));
-    let world = |i: u32| scene.positions[i as usize].as_dvec3() + scene.origin;
-    let loaded: Vec<[DVec3; 3]> = scene.triangles.iter().map(|t| t.map(world)).collect();
+    // Every triangle, instanced or not (the mesh the nodes share is instanced, except where
+    // a node mirrors it), in world space.
+    let loaded: Vec<[DVec3; 3]> = (0..scene.triangle_count() as u32)
+        .map(|t| {
+            scene
+                .triangle_vertices(t)
+                .map(|p| p.as_dvec3() + scene.origin)
+        })
+        .collect();
     let expected = expected();
     assert_eq!(
         loaded.len(),
