@@ -619,3 +619,55 @@ fn a_render_shows_texture_detail_over_smooth_irradiance() {
         );
     }
 }
+
+#[test]
+fn a_jpeg_base_colour_texture_is_decoded_too() {
+    let dir = tempfile::tempdir().unwrap();
+    // A uniform sRGB 200 grey as a JPEG (quality 100: the decoded texels stay within 2 of
+    // 200), on a floor under a straight-down 100 W/m² sun: every floor pixel of the render
+    // shows 100·ρ/π with ρ the decoded grey.
+    let mut jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 100)
+        .encode(&[200u8; 8 * 8 * 3], 8, 8, image::ExtendedColorType::Rgb8)
+        .unwrap();
+    let uri = format!(
+        "data:image/jpeg;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(&jpeg)
+    );
+    let doc = scene_of_quads(
+        &[(0.0, 1.0, false, 0)],
+        json!([{"name": "floor", "pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]),
+        json!([{ "uri": uri }]),
+        json!([{"type": "directional", "intensity": 100.0}]),
+    );
+    let scene = write_json(dir.path(), "jpeg.gltf", &doc);
+    let out = dir.path().join("jpeg.exr");
+    detp_ok(&[
+        "render",
+        scene.to_str().unwrap(),
+        "--width",
+        "24",
+        "--height",
+        "24",
+        "--photons",
+        "1e4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let image = common::exr_reader::read(&std::fs::read(&out).unwrap());
+    let (low, high) = (
+        100.0 * srgb_to_linear(198) as f32 / std::f32::consts::PI,
+        100.0 * srgb_to_linear(202) as f32 / std::f32::consts::PI,
+    );
+    let floor: Vec<f32> = image.channels["G"]
+        .iter()
+        .copied()
+        .filter(|&g| g > 0.0)
+        .collect();
+    assert!(floor.len() > 100, "{} floor pixels", floor.len());
+    assert!(
+        floor.iter().all(|&g| (low..=high).contains(&g)),
+        "floor radiance outside [{low}, {high}]: {:?}",
+        floor.iter().find(|&&g| !(low..=high).contains(&g))
+    );
+}
