@@ -1,6 +1,7 @@
 //! Commands of the `detp` binary. Each command parses its flags, calls the library and
 //! prints; no light transport is computed here.
 
+mod assets;
 mod batch;
 mod bench;
 mod commands;
@@ -11,7 +12,7 @@ mod progress;
 mod reference;
 mod render;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::path::PathBuf;
 
 /// Global illumination by Density Estimation on the Tangent Plane, with Intel Embree.
@@ -104,6 +105,21 @@ enum Command {
     /// Measure speed. Prints medians of repeated runs measured in one process.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Print the shell completion script for SHELL to stdout, for a detp built from
+    /// source (the Debian package installs bash, zsh and fish completions itself), e.g.
+    /// `detp completions bash > ~/.local/share/bash-completion/completions/detp`.
+    Completions {
+        /// The shell the script is for.
+        shell: clap_complete::Shell,
+    },
+    /// Write the man pages (man/detp.1 and one page per command) and the bash, zsh and
+    /// fish completions under DIR: what scripts/build-deb packages.
+    #[command(hide = true)]
+    GenerateAssets {
+        /// The folder to fill (created if missing); man/ and completions/ go under it.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
 }
 
 #[derive(clap::Args)]
@@ -841,7 +857,15 @@ pub enum Failure {
 }
 
 pub fn run() -> i32 {
-    let cli = Cli::parse();
+    let mut command = Cli::command();
+    // Only a version request pays for starting an Embree device to describe it.
+    if std::env::args_os().any(|a| a == "--version" || a == "-V") {
+        command = command.version(version_text());
+    }
+    let cli = match Cli::from_arg_matches(&command.get_matches()) {
+        Ok(cli) => cli,
+        Err(e) => e.exit(),
+    };
     if let Some(threads) = cli.threads {
         if let Err(e) = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -866,6 +890,31 @@ pub fn run() -> i32 {
             1
         }
     }
+}
+
+/// What `detp --version` prints after the name: detp's version, the linked Embree's
+/// version and the SIMD width its kernels use on this CPU, and the Embree version the
+/// bindings were generated from.
+fn version_text() -> String {
+    use detp::embree::Device;
+    let embree = match Device::new() {
+        Ok(device) => {
+            let simd = match device.simd_width() {
+                Some(width) => format!("{width}-wide SIMD (native ray packets of {width})"),
+                None => "no native ray packets".into(),
+            };
+            format!(
+                "Embree {} (linked library), {simd}",
+                device.version_string()
+            )
+        }
+        Err(e) => format!("Embree: cannot start a device ({e})"),
+    };
+    format!(
+        "{}\n{embree}\nbindings generated from the Embree {} headers",
+        env!("CARGO_PKG_VERSION"),
+        Device::bindings_version_string()
+    )
 }
 
 /// Runs one command (from the command line `argv`, or a job of `detp batch`).
@@ -1068,5 +1117,10 @@ fn execute_sharded(
             repeats,
             light,
         }) => bench::trace(scene.as_deref(), photons, repeats, &light),
+        Command::Completions { shell } => {
+            assets::completions(shell, &mut std::io::stdout().lock());
+            Ok(())
+        }
+        Command::GenerateAssets { out } => assets::generate(&out),
     }
 }

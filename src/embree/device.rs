@@ -173,6 +173,40 @@ impl Device {
         format!("{}.{}.{}", v / 10000, v / 100 % 100, v % 100)
     }
 
+    /// The version of the Embree headers the vendored bindings were generated from, e.g.
+    /// `3.13.5`; the library must match its major.minor ([`Device::new`]).
+    pub fn bindings_version_string() -> String {
+        let v = ffi::RTC_VERSION;
+        format!("{}.{}.{}", v / 10000, v / 100 % 100, v % 100)
+    }
+
+    /// The widest ray packet the linked library traces natively on this CPU: 16 with
+    /// AVX-512, 8 with AVX/AVX2, 4 with SSE: the SIMD width of the kernels Embree chose.
+    /// `None` when the library was built without ray packets.
+    pub fn simd_width(&self) -> Option<u32> {
+        let supported = |property| {
+            // SAFETY: the device is live and the property is a plain integer query.
+            unsafe { ffi::rtcGetDeviceProperty(self.inner.raw, property) != 0 }
+        };
+        [
+            (
+                16,
+                ffi::RTCDeviceProperty::RTC_DEVICE_PROPERTY_NATIVE_RAY16_SUPPORTED,
+            ),
+            (
+                8,
+                ffi::RTCDeviceProperty::RTC_DEVICE_PROPERTY_NATIVE_RAY8_SUPPORTED,
+            ),
+            (
+                4,
+                ffi::RTCDeviceProperty::RTC_DEVICE_PROPERTY_NATIVE_RAY4_SUPPORTED,
+            ),
+        ]
+        .into_iter()
+        .find(|&(_, property)| supported(property))
+        .map(|(width, _)| width)
+    }
+
     /// Bytes Embree holds on this device now (its memory monitor's running total): BVHs,
     /// buffers and build scratch.
     pub fn memory_bytes(&self) -> u64 {
