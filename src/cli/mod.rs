@@ -56,7 +56,7 @@ enum Command {
         /// Bounces after which a path stops even if Russian roulette would continue (1-127).
         #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u8).range(1..=127))]
         max_bounces: u8,
-        /// Where to write the ray file (format: README, "Ray file"); written atomically.
+        /// Where to write the ray file (format: docs/file-formats.md); written atomically.
         #[arg(long, value_name = "FILE")]
         out: PathBuf,
         #[command(flatten)]
@@ -84,7 +84,7 @@ enum Command {
     /// Run the jobs of a TOML file (scene × command × parameters × outputs), one results
     /// folder per job with its outputs and stats.json. A rerun skips the jobs whose outputs
     /// are complete; a failing job is reported and the others go on; the exit status is
-    /// non-zero when any job failed. Format: README, "Batch jobs".
+    /// non-zero when any job failed. Format: docs/batch-jobs.md.
     Batch {
         /// The jobs file.
         jobs: PathBuf,
@@ -97,7 +97,7 @@ enum Command {
     /// --shard I/N --partial FILE) into exactly what the one-machine run writes: the job's
     /// own outputs, or those given with --out. A missing, repeated, damaged or foreign part
     /// is refused (exit 2) and nothing is written. Run it where the shards ran: it loads
-    /// the job's scene and points again. Format and Slurm use: README, "Cluster runs".
+    /// the job's scene and points again. Format and Slurm use: docs/cluster-runs.md.
     Merge(MergeFlags),
     /// Generate a test scene as glTF.
     #[command(subcommand)]
@@ -435,8 +435,8 @@ struct EstimationFlags {
     /// into exactly this command's outputs. Every shard needs the same command line.
     #[arg(long, value_name = "I/N", requires = "partial")]
     shard: Option<detp::estimate::Shard>,
-    /// With --shard: the partial-sums file to write (FILE.partial; format: README,
-    /// "Cluster runs"). The --out files name the job's outputs, which the merge writes.
+    /// With --shard: the partial-sums file to write (FILE.partial; format:
+    /// docs/cluster-runs.md). The --out files name the job's outputs, which the merge writes.
     #[arg(long, value_name = "FILE.partial", requires = "shard")]
     partial: Option<PathBuf>,
 }
