@@ -118,9 +118,14 @@ fn a_man_page_per_command_documents_each_of_its_flags() {
         dir.path().to_str().expect("UTF-8 path"),
     ]);
     let man = dir.path().join("man");
-    let mut expected = vec!["detp.1".to_string()];
-    for path in command_paths() {
-        let page_name = format!("detp-{}.1", path.join("-"));
+    let mut expected = Vec::new();
+    let mut paths = vec![Vec::new()];
+    paths.extend(command_paths());
+    for path in paths {
+        let page_name = match path.is_empty() {
+            true => "detp.1".to_string(),
+            false => format!("detp-{}.1", path.join("-")),
+        };
         let page = std::fs::read_to_string(man.join(&page_name))
             .unwrap_or_else(|e| panic!("{page_name}: {e}"));
         // roff writes a hyphen as `\-`.

@@ -2,8 +2,7 @@
 //! definitions themselves so that they cannot drift from `--help`: man pages (clap_mangen)
 //! and shell completions (clap_complete). Computes nothing and touches no scene.
 
-use super::{Cli, Failure};
-use clap::CommandFactory;
+use super::{command_line, Failure};
 use clap_complete::Shell;
 use std::io::Write;
 use std::path::Path;
@@ -18,7 +17,7 @@ const PACKAGED_SHELLS: [(Shell, &str); 3] = [
 
 /// Writes the completion script for `shell` to `out`.
 pub fn completions(shell: Shell, out: &mut dyn Write) {
-    clap_complete::generate(shell, &mut Cli::command(), "detp", out);
+    clap_complete::generate(shell, &mut command_line(), "detp", out);
 }
 
 /// Writes `DIR/man/detp.1` and one page per command (`detp-irradiance.1`,
@@ -40,7 +39,7 @@ pub fn generate(dir: &Path) -> Result<(), Failure> {
             .map_err(|e| Failure::Input(format!("{}: cannot write ({e})", path.display())))
     };
 
-    let mut command = Cli::command().disable_help_subcommand(true);
+    let mut command = command_line().disable_help_subcommand(true);
     command.build();
     let mut pages = 0;
     let mut pending = vec![command];

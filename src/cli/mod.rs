@@ -856,8 +856,24 @@ pub enum Failure {
     Internal(String),
 }
 
+/// The command line as `detp` parses it and as its man pages and completions describe it.
+fn command_line() -> clap::Command {
+    // clap's own version flag, with a help that says what this one prints.
+    Cli::command().disable_version_flag(true).arg(
+        clap::Arg::new("version")
+            .short('V')
+            .long("version")
+            .action(clap::ArgAction::Version)
+            .help(
+                "Print the version, the Embree version detp is linked against, the SIMD \
+                 width Embree uses on this CPU, and the Embree version the bindings were \
+                 generated from",
+            ),
+    )
+}
+
 pub fn run() -> i32 {
-    let mut command = Cli::command();
+    let mut command = command_line();
     // Only a version request pays for starting an Embree device to describe it.
     if std::env::args_os().any(|a| a == "--version" || a == "-V") {
         command = command.version(version_text());
