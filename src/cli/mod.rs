@@ -1,6 +1,7 @@
 //! Commands of the `detp` binary. Each command parses its flags, calls the library and
 //! prints; no light transport is computed here.
 
+mod assets;
 mod batch;
 mod bench;
 mod commands;
@@ -11,7 +12,7 @@ mod progress;
 mod reference;
 mod render;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::path::PathBuf;
 
 /// Global illumination by Density Estimation on the Tangent Plane, with Intel Embree.
@@ -55,7 +56,7 @@ enum Command {
         /// Bounces after which a path stops even if Russian roulette would continue (1-127).
         #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u8).range(1..=127))]
         max_bounces: u8,
-        /// Where to write the ray file (format: README, "Ray file"); written atomically.
+        /// Where to write the ray file (format: docs/file-formats.md); written atomically.
         #[arg(long, value_name = "FILE")]
         out: PathBuf,
         #[command(flatten)]
@@ -83,7 +84,7 @@ enum Command {
     /// Run the jobs of a TOML file (scene × command × parameters × outputs), one results
     /// folder per job with its outputs and stats.json. A rerun skips the jobs whose outputs
     /// are complete; a failing job is reported and the others go on; the exit status is
-    /// non-zero when any job failed. Format: README, "Batch jobs".
+    /// non-zero when any job failed. Format: docs/batch-jobs.md.
     Batch {
         /// The jobs file.
         jobs: PathBuf,
@@ -96,7 +97,7 @@ enum Command {
     /// --shard I/N --partial FILE) into exactly what the one-machine run writes: the job's
     /// own outputs, or those given with --out. A missing, repeated, damaged or foreign part
     /// is refused (exit 2) and nothing is written. Run it where the shards ran: it loads
-    /// the job's scene and points again. Format and Slurm use: README, "Cluster runs".
+    /// the job's scene and points again. Format and Slurm use: docs/cluster-runs.md.
     Merge(MergeFlags),
     /// Generate a test scene as glTF.
     #[command(subcommand)]
@@ -104,6 +105,21 @@ enum Command {
     /// Measure speed. Prints medians of repeated runs measured in one process.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Print the shell completion script for SHELL to stdout, for a detp built from
+    /// source (the Debian package installs bash, zsh and fish completions itself), e.g.
+    /// `detp completions bash > ~/.local/share/bash-completion/completions/detp`.
+    Completions {
+        /// The shell the script is for.
+        shell: clap_complete::Shell,
+    },
+    /// Write the man pages (man/detp.1 and one page per command) and the bash, zsh and
+    /// fish completions under DIR: what scripts/build-deb packages.
+    #[command(hide = true)]
+    GenerateAssets {
+        /// The folder to fill (created if missing); man/ and completions/ go under it.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
 }
 
 #[derive(clap::Args)]
@@ -419,8 +435,8 @@ struct EstimationFlags {
     /// into exactly this command's outputs. Every shard needs the same command line.
     #[arg(long, value_name = "I/N", requires = "partial")]
     shard: Option<detp::estimate::Shard>,
-    /// With --shard: the partial-sums file to write (FILE.partial; format: README,
-    /// "Cluster runs"). The --out files name the job's outputs, which the merge writes.
+    /// With --shard: the partial-sums file to write (FILE.partial; format:
+    /// docs/cluster-runs.md). The --out files name the job's outputs, which the merge writes.
     #[arg(long, value_name = "FILE.partial", requires = "shard")]
     partial: Option<PathBuf>,
 }
@@ -840,8 +856,32 @@ pub enum Failure {
     Internal(String),
 }
 
+/// The command line as `detp` parses it and as its man pages and completions describe it.
+fn command_line() -> clap::Command {
+    // clap's own version flag, with a help that says what this one prints.
+    Cli::command().disable_version_flag(true).arg(
+        clap::Arg::new("version")
+            .short('V')
+            .long("version")
+            .action(clap::ArgAction::Version)
+            .help(
+                "Print the version, the Embree version detp is linked against, the SIMD \
+                 width Embree uses on this CPU, and the Embree version the bindings were \
+                 generated from",
+            ),
+    )
+}
+
 pub fn run() -> i32 {
-    let cli = Cli::parse();
+    let mut command = command_line();
+    // Only a version request pays for starting an Embree device to describe it.
+    if std::env::args_os().any(|a| a == "--version" || a == "-V") {
+        command = command.version(version_text());
+    }
+    let cli = match Cli::from_arg_matches(&command.get_matches()) {
+        Ok(cli) => cli,
+        Err(e) => e.exit(),
+    };
     if let Some(threads) = cli.threads {
         if let Err(e) = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -866,6 +906,31 @@ pub fn run() -> i32 {
             1
         }
     }
+}
+
+/// What `detp --version` prints after the name: detp's version, the linked Embree's
+/// version and the SIMD width its kernels use on this CPU, and the Embree version the
+/// bindings were generated from.
+fn version_text() -> String {
+    use detp::embree::Device;
+    let embree = match Device::new() {
+        Ok(device) => {
+            let simd = match device.simd_width() {
+                Some(width) => format!("{width}-wide SIMD (native ray packets of {width})"),
+                None => "no native ray packets".into(),
+            };
+            format!(
+                "Embree {} (linked library), {simd}",
+                device.version_string()
+            )
+        }
+        Err(e) => format!("Embree: cannot start a device ({e})"),
+    };
+    format!(
+        "{}\n{embree}\nbindings generated from the Embree {} headers",
+        env!("CARGO_PKG_VERSION"),
+        Device::bindings_version_string()
+    )
 }
 
 /// Runs one command (from the command line `argv`, or a job of `detp batch`).
@@ -1068,5 +1133,10 @@ fn execute_sharded(
             repeats,
             light,
         }) => bench::trace(scene.as_deref(), photons, repeats, &light),
+        Command::Completions { shell } => {
+            assets::completions(shell, &mut std::io::stdout().lock());
+            Ok(())
+        }
+        Command::GenerateAssets { out } => assets::generate(&out),
     }
 }
