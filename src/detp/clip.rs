@@ -12,7 +12,7 @@
 //! the raised one finds a roof low over the point (a lamp a few millimetres below the
 //! ceiling, a cabinet's side over the wall beside it) and, at 45°, cuts the sector at the
 //! roof's height: under a roof the irradiance changes on that scale, not on d's (45° did
-//! best of 30°, 45° and 60° in the room, README "Accurate irradiance"). Then rays straight
+//! best of 30°, 45° and 60° in the room, docs/methods.md, "Accurate irradiance"). Then rays straight
 //! down from the lifted plane, at quarter steps out to that distance and bisected where
 //! they stop finding it, check that the point's own surface is still under the sector:
 //! beyond a convex edge (a cabinet's top seen from near its rim) the plane is air, lit
@@ -39,7 +39,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use std::f32::consts::PI;
 
-/// Sectors per disc by default: 32 (README, "Clipped discs", for the measurements).
+/// Sectors per disc by default: 32 (docs/methods.md, "Discs clipped by the geometry", for the measurements).
 pub const DEFAULT_SECTORS: u32 = 32;
 /// Elevation of each sector's second ray above the tangent plane.
 pub const RAISE_DEGREES: f32 = 45.0;

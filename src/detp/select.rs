@@ -1,6 +1,6 @@
 //! `--method auto` (paper §3, §5): pick the method from r = Δx/d and the number of
 //! segments the sphere cache's innermost sphere would hold, by the zones this program
-//! measured (README, "Benchmarks"): Embree's disc BVH wins everywhere except for discs much
+//! measured (docs/benchmarks.md): Embree's disc BVH wins everywhere except for discs much
 //! larger than the point spacing, where segments cross tens of discs and the sphere
 //! cache's cache-resident inner loop wins.
 

@@ -276,12 +276,12 @@ pub fn check_memory(what: &str, bytes: f64, limit: u64, advice: &str) -> Result<
 /// Expected DETP crossings per disc that `--radius auto` aims at for 10⁶ photons; it
 /// grows as N^(2/3), so d shrinks as N^(-1/6): bias (∝ d²) and noise (∝ 1/(d·√N)) then
 /// fall together as N^(-1/3) — the error keeps falling with photons, without a floor.
-/// Chosen by measurement (README, "Parameters that follow the error").
+/// Chosen by measurement (docs/methods.md, "Parameters that follow the error").
 pub const AUTO_CROSSINGS_AT_1E6: f64 = 800.0;
 /// The photon map's k for 10⁶ photons under `--k auto`; it grows as N^(2/3), like the
 /// crossings per disc of `--radius auto`, so that r_k shrinks as N^(-1/6) and the photon
 /// map's noise (1/√k) and bias (∝ r_k²) fall together instead of the noise staying at
-/// 1/√k. Chosen by measurement (README, "Speed against error").
+/// 1/√k. Chosen by measurement (docs/speed-against-error.md).
 pub const AUTO_K_AT_1E6: f64 = 400.0;
 /// `--radius auto` never exceeds this share of the scene's diagonal.
 pub const AUTO_MAX_RADIUS_SHARE: f32 = 0.05;
