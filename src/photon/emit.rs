@@ -63,11 +63,11 @@ impl EmitterTable {
             }
         }
         for t in scene.emissive_triangles() {
-            let p = scene.triangle_emitted_power(t);
+            let (p, grid) = scene.triangle_emission(t);
             if p.max_element() > 0.0 {
                 emitters.push(Emitter::Triangle(t));
                 power.push(p);
-                grids.push(CellGrid::of(scene, t).map(|(grid, _)| grid));
+                grids.push(grid);
             }
         }
         if scene.sky_power().max_element() > 0.0 {

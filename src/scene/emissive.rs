@@ -137,15 +137,22 @@ impl Scene {
     /// Radiant power (W, RGB) of one triangle: π·Le·area per emitting face, Le the mean
     /// over its cell centres where an emissive texture modulates it.
     pub fn triangle_emitted_power(&self, triangle: u32) -> Vec3 {
+        self.triangle_emission(triangle).0
+    }
+
+    /// A triangle's radiant power and, for a textured emitter, the grid photons leave it
+    /// by (built once for both).
+    pub fn triangle_emission(&self, triangle: u32) -> (Vec3, Option<CellGrid>) {
         let material = self.material_of(triangle);
         if !material.is_emissive() {
-            return Vec3::ZERO;
+            return (Vec3::ZERO, None);
         }
-        let radiance = match CellGrid::of(self, triangle) {
-            Some((_, mean)) => mean,
-            None => material.emission,
+        let (radiance, grid) = match CellGrid::of(self, triangle) {
+            Some((grid, mean)) => (mean, Some(grid)),
+            None => (material.emission, None),
         };
         let faces = if material.double_sided { 2.0 } else { 1.0 };
-        faces * PI * self.triangle_area_normal(triangle).0 * radiance
+        let power = faces * PI * self.triangle_area_normal(triangle).0 * radiance;
+        (power, grid)
     }
 }
