@@ -1,5 +1,7 @@
 //! The `detp` binary as a user meets it: outputs, exit statuses and messages.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -161,18 +163,6 @@ fn the_tree_generator_is_deterministic() {
     assert_eq!(scene.triangles.len(), 5000);
 }
 
-fn read_csv(path: &Path) -> Vec<Vec<f64>> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    assert_eq!(
-        lines.next(),
-        Some("x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b")
-    );
-    lines
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-        .collect()
-}
-
 #[test]
 fn irradiance_methods_write_the_same_csv_and_stats() {
     let dir = tempfile::tempdir().unwrap();
@@ -246,7 +236,7 @@ fn irradiance_methods_write_the_same_csv_and_stats() {
     ]);
     assert!(run.status.success());
     assert_eq!(std::fs::read(&streamed).unwrap(), outputs[0]);
-    let rows = read_csv(&streamed);
+    let rows = common::irradiance_rows(&streamed);
     assert_eq!(rows.len(), 300);
     assert!(rows
         .iter()
@@ -284,7 +274,7 @@ fn irradiance_points_with_no_light_are_zero_not_nan() {
             out.to_str().unwrap(),
         ]);
         assert!(run.status.success(), "{method}: {}", text(&run.stderr));
-        let rows = read_csv(&out);
+        let rows = common::irradiance_rows(&out);
         assert!(rows[0][6] > 0.0, "{method}: the floor point is lit");
         // DETP: no segment crosses a disc far outside the scene, or from behind. The photon
         // map's k nearest landings are 80 m away: a tiny, finite value, as Jensen defines it.

@@ -46,23 +46,7 @@ fn gltfpack(input: &Path, output: &Path, extra: &[&str]) {
     );
 }
 
-/// Rows of a `detp irradiance` CSV (header x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b).
-fn read_csv(path: &Path) -> Vec<[f64; 12]> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    assert_eq!(
-        lines.next(),
-        Some("x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b")
-    );
-    lines
-        .map(|l| {
-            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
-            v.try_into().unwrap()
-        })
-        .collect()
-}
-
-fn irradiance(scene: &Path, points: &Path, out: &Path) -> Vec<[f64; 12]> {
+fn irradiance(scene: &Path, points: &Path, out: &Path) -> Vec<Vec<f64>> {
     detp_ok(&[
         "irradiance",
         scene.to_str().unwrap(),
@@ -75,7 +59,7 @@ fn irradiance(scene: &Path, points: &Path, out: &Path) -> Vec<[f64; 12]> {
         "--out",
         out.to_str().unwrap(),
     ]);
-    read_csv(out)
+    common::irradiance_rows(out)
 }
 
 /// Compares the irradiance of gltfpack's quantized and compressed copies of `original`
@@ -96,7 +80,7 @@ fn same_irradiance_after_gltfpack(dir: &Path, original: &Path, diagonal: f64) {
     // most half a step, 3·10⁻⁵ of the diagonal, and a point behind its surface is dark.
     let lift = 2e-4 * diagonal;
     let mut points = String::from("x,y,z,nx,ny,nz\n");
-    for r in read_csv(&samples) {
+    for r in common::irradiance_rows(&samples) {
         let p: Vec<String> = (0..3)
             .map(|i| (r[i] + lift * r[i + 3]).to_string())
             .collect();

@@ -31,15 +31,6 @@ fn forest(dir: &Path, trees: u64, per_tree: u64, baked: bool) -> PathBuf {
     path
 }
 
-fn read_csv(path: &Path) -> Vec<Vec<f64>> {
-    std::fs::read_to_string(path)
-        .unwrap()
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-        .collect()
-}
-
 #[test]
 fn an_instanced_forest_gives_the_light_of_its_baked_twin() {
     let dir = tempfile::tempdir().unwrap();
@@ -74,7 +65,7 @@ fn an_instanced_forest_gives_the_light_of_its_baked_twin() {
     ]);
     let points = dir.path().join("points.csv");
     let mut text = String::from("x,y,z,nx,ny,nz\n");
-    for row in read_csv(&samples) {
+    for row in common::irradiance_rows(&samples) {
         text += &format!(
             "{},{},{},{},{},{}\n",
             row[0], row[1], row[2], row[3], row[4], row[5]
@@ -95,7 +86,7 @@ fn an_instanced_forest_gives_the_light_of_its_baked_twin() {
             "--out",
             out.to_str().unwrap(),
         ]);
-        read_csv(&out)
+        common::irradiance_rows(&out)
     };
     // Different seeds, so that the agreement is within noise, not shared randomness.
     let (ia, ib) = (run(&instanced, "4"), run(&baked, "5"));
@@ -184,7 +175,7 @@ fn per_vertex_outputs_see_every_instance() {
             "--out",
             out.to_str().unwrap(),
         ]);
-        read_csv(&out).len()
+        common::irradiance_rows(&out).len()
     };
     let baked_scene = load_scene(&baked);
     assert_eq!(vertices(&instanced), baked_scene.positions.len());

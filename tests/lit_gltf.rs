@@ -113,15 +113,6 @@ fn lit_vertices(bytes: &[u8]) -> Vec<LitVertex> {
     out
 }
 
-fn csv_rows(path: &Path) -> Vec<Vec<f64>> {
-    std::fs::read_to_string(path)
-        .unwrap()
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
-        .collect()
-}
-
 #[test]
 fn the_lit_glb_carries_the_irradiance_and_radiosity_of_every_vertex() {
     let dir = tempfile::tempdir().unwrap();
@@ -146,7 +137,7 @@ fn the_lit_glb_carries_the_irradiance_and_radiosity_of_every_vertex() {
         .unwrap()
         .contains(&serde_json::json!("KHR_materials_unlit")));
     let vertices = lit_vertices(&bytes);
-    let rows = csv_rows(&csv);
+    let rows = common::irradiance_rows(&csv);
     // Every CSV point is a vertex of the lit mesh with the same irradiance, and every lit
     // vertex is a CSV point (vertices shared by two materials appear once per material).
     let scene_model = load_scene(Path::new(&scene));
@@ -350,7 +341,10 @@ fn refined_vertices_share_the_photons_of_the_scene_as_it_is() {
     ];
     b.extend(flags);
     detp_ok(&b);
-    let (plain, fine) = (csv_rows(&plain), csv_rows(&fine));
+    let (plain, fine) = (
+        common::irradiance_rows(&plain),
+        common::irradiance_rows(&fine),
+    );
     assert_eq!(fine.len(), 107);
     // The original vertices come first and see exactly the same photons.
     assert_eq!(&fine[..plain.len()], &plain[..]);
@@ -415,7 +409,7 @@ fn a_double_sided_surface_shows_each_side_its_own_light() {
     ];
     args.extend(flags);
     detp_ok(&args);
-    let back_rows = csv_rows(&back_csv);
+    let back_rows = common::irradiance_rows(&back_csv);
 
     let bytes = std::fs::read(&glb).unwrap();
     let json = glb_json(&bytes);

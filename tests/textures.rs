@@ -78,15 +78,6 @@ fn write_json(dir: &Path, name: &str, doc: &Value) -> PathBuf {
     path
 }
 
-fn read_csv(path: &Path) -> Vec<Vec<f64>> {
-    std::fs::read_to_string(path)
-        .unwrap()
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-        .collect()
-}
-
 #[test]
 fn a_textured_cornell_box_gives_the_irradiance_of_its_factor_twin() {
     let dir = tempfile::tempdir().unwrap();
@@ -205,7 +196,7 @@ fn a_textured_cornell_box_gives_the_irradiance_of_its_factor_twin() {
             "--out",
             out.to_str().unwrap(),
         ]);
-        read_csv(&out)
+        common::irradiance_rows(&out)
     };
     let (textured_rows, twin_rows) = (run(&textured_path, "t.csv"), run(&twin_path, "f.csv"));
     assert_eq!(textured_rows.len(), 200);
@@ -414,7 +405,7 @@ fn irradiance(dir: &Path, scene: &Path, points: &Path, extra: &[&str]) -> Vec<Ve
     ];
     args.extend_from_slice(extra);
     detp_ok(&args);
-    read_csv(&out)
+    common::irradiance_rows(&out)
 }
 
 #[test]

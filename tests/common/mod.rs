@@ -30,6 +30,22 @@ pub fn detp_ok(args: &[&str]) -> Output {
     out
 }
 
+/// Rows of a `detp irradiance` CSV (`x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b`), its
+/// header checked.
+pub fn irradiance_rows(path: &Path) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(path).expect("irradiance CSV written");
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b"),
+        "{}",
+        path.display()
+    );
+    lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect()
+}
+
 /// The committed Cornell box.
 pub fn cornell_path() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf")
