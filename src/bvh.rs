@@ -10,13 +10,20 @@
 //! same answer whatever thread asks. This module joins `scene` and `embree`; it computes
 //! no light.
 
-use crate::embree::{Device, EmbreeError, HitFilter, InstancedMesh, TriangleMesh, TriangleScene};
+use crate::embree::{
+    BuildQuality, Device, EmbreeError, HitFilter, InstancedMesh, TriangleMesh, TriangleScene,
+};
 use crate::scene::{AlphaMode, MeshView, Scene, Texture, TextureRef};
 use glam::Vec2;
 
 /// Builds the BVH of `scene` — its world mesh, and each instanced mesh once with its
-/// instances — with the alpha filter on meshes where some material lets light through.
-pub fn build(device: &Device, scene: &Scene) -> Result<TriangleScene, EmbreeError> {
+/// instances — at `quality`, with the alpha filter on meshes where some material lets
+/// light through.
+pub fn build(
+    device: &Device,
+    scene: &Scene,
+    quality: BuildQuality,
+) -> Result<TriangleScene, EmbreeError> {
     let filter =
         |mesh: MeshView| Coverage::of(scene, mesh).map(|c| Box::new(c) as Box<dyn HitFilter>);
     let world = scene.world_mesh();
@@ -39,7 +46,41 @@ pub fn build(device: &Device, scene: &Scene) -> Result<TriangleScene, EmbreeErro
                 transforms: &m.transforms,
             })
             .collect(),
+        quality,
     )
+}
+
+/// Closest-hit queries a photon makes, as a run plans before tracing any: `detp bench
+/// trace` measured 1.7 on the tree and 5.6 in the room.
+pub const QUERIES_PER_PHOTON: f64 = 4.0;
+
+/// Build time per triangle (s, this project's 2-core machine, both cores building) and
+/// time per closest-hit ray relative to the high-quality BVH, measured on generated trees of
+/// 7.25·10⁴, 5·10⁵ and 2·10⁶ triangles (docs/benchmarks.md, "Time to first photon"):
+/// medium builds in 0.26–0.35 µs a triangle, high (spatial splits) in 1.7–4.0 µs and grows
+/// with the count; high's rays were 0–3 % quicker. The low (Morton) build was no quicker to
+/// build than medium there, with rays no quicker, so `auto` never picks it.
+const MEDIUM_BUILD_SECONDS_PER_TRIANGLE: f64 = 0.35e-6;
+const HIGH_BUILD_SECONDS_PER_TRIANGLE: f64 = 3.5e-6;
+/// A closest-hit ray on the high-quality BVH (s, both cores), and medium's rays relative.
+const HIGH_SECONDS_PER_RAY: f64 = 75e-9;
+const MEDIUM_RAY_COST: f64 = 1.03;
+
+/// The build quality that makes building the BVH of `triangles` triangles and then
+/// casting `expected_rays` closest-hit rays through it quickest: high only where the rays
+/// outnumber the triangles by about 10³ (path-traced references, small scenes with many
+/// photons), medium otherwise. Whichever is built, a ray hits the same triangle at the same
+/// distance; only where two triangles are hit at exactly the same distance could the one
+/// reported differ (traversal order).
+pub fn choose_quality(triangles: usize, expected_rays: f64) -> BuildQuality {
+    let extra_build =
+        triangles as f64 * (HIGH_BUILD_SECONDS_PER_TRIANGLE - MEDIUM_BUILD_SECONDS_PER_TRIANGLE);
+    let rays_saved = expected_rays * HIGH_SECONDS_PER_RAY * (MEDIUM_RAY_COST - 1.0);
+    if rays_saved > extra_build {
+        BuildQuality::High
+    } else {
+        BuildQuality::Medium
+    }
 }
 
 /// What a cut-out triangle's coverage reads.
@@ -148,5 +189,21 @@ impl HitFilter for Coverage {
             AlphaMode::Mask { cutoff } => alpha >= cutoff,
             AlphaMode::Blend => unit_hash(ray_tag, triangle, u, v) < alpha,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn high_quality_only_where_rays_outnumber_triangles_by_the_measured_ratio() {
+        // Break-even by hand: (3.5 − 0.35) µs / (75 ns × 0.03) = 1400 rays a triangle.
+        assert_eq!(choose_quality(2_000_000, 4e6), BuildQuality::Medium);
+        assert_eq!(choose_quality(72_500, 4e6), BuildQuality::Medium);
+        assert_eq!(choose_quality(1_000, 1.3e6), BuildQuality::Medium);
+        assert_eq!(choose_quality(1_000, 1.5e6), BuildQuality::High);
+        assert_eq!(choose_quality(72_500, f64::INFINITY), BuildQuality::High);
+        assert_eq!(choose_quality(0, 0.0), BuildQuality::Medium);
     }
 }

@@ -113,7 +113,7 @@ fn instances_share_one_copy_of_the_mesh_in_embree() {
         let scene = load_scene(path);
         let device = Device::new().unwrap();
         let before = device.memory_bytes();
-        let bvh = detp::bvh::build(&device, &scene).unwrap();
+        let bvh = detp::bvh::build(&device, &scene, detp::embree::BuildQuality::Medium).unwrap();
         assert_eq!(bvh.triangle_count(), scene.triangle_count());
         device.memory_bytes() - before
     };

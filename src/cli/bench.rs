@@ -12,7 +12,10 @@ use detp::embree::{Device, TriangleScene};
 use detp::estimate::direct::{direct_irradiance, DirectSamples};
 use detp::generate::tree;
 use detp::geom::Disc;
-use detp::photon::{trace_photons, PhotonRng, RaySet, TraceSettings, Tracer};
+use detp::photon::{
+    trace_photons, trace_subset_into, PhotonRng, PhotonSubset, RaySet, TraceSettings, Tracer,
+    TRACE_CHUNK,
+};
 use detp::scene::Scene;
 use detp::scene::NO_LIGHT_ADVICE;
 use glam::Vec3;
@@ -60,13 +63,75 @@ fn raw_embree_rate(bvh: &TriangleScene, rays: &[(Vec3, Vec3, f32)]) -> f64 {
         .map(|chunk| {
             chunk
                 .iter()
-                .filter(|(o, d, t_near)| bvh.intersect(*o, *d, *t_near, f32::INFINITY).is_some())
+                .filter(|(o, d, t_near)| {
+                    // Every field read, as a tracer reads them.
+                    std::hint::black_box(bvh.intersect(*o, *d, *t_near, f32::INFINITY)).is_some()
+                })
                 .count()
         })
         .sum();
     let seconds = start.elapsed().as_secs_f64();
     std::hint::black_box(hits);
     rays.len() as f64 / seconds
+}
+
+/// `work` of photons 0..`photons` summed, in the tracer's chunks on the current pool.
+fn per_photon_chunks(photons: u64, work: impl Fn(u64) -> u64 + Sync) -> u64 {
+    (0..photons.div_ceil(TRACE_CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            (c * TRACE_CHUNK..((c + 1) * TRACE_CHUNK).min(photons))
+                .map(&work)
+                .sum::<u64>()
+        })
+        .sum()
+}
+
+/// Seconds to draw every photon's emission (emitter, origin, direction, power) alone.
+fn emission_seconds(tracer: &Tracer, settings: &TraceSettings) -> f64 {
+    let start = Instant::now();
+    let emitted = per_photon_chunks(settings.photons, |index| {
+        let mut rng = PhotonRng::for_photon(settings.seed, index);
+        let sample = tracer
+            .emitters()
+            .emit(tracer.scene(), index, settings.photons, &mut rng);
+        u64::from(std::hint::black_box(sample).is_some())
+    });
+    std::hint::black_box(emitted);
+    start.elapsed().as_secs_f64()
+}
+
+/// Seconds to trace every photon handing its segments to a sink that keeps none: the
+/// tracer without segment storage.
+fn unstored_trace_seconds(tracer: &Tracer, settings: &TraceSettings) -> f64 {
+    let start = Instant::now();
+    let segments = per_photon_chunks(settings.photons, |index| {
+        let mut landed = 0u64;
+        tracer.trace_photon(index, settings, 0, &mut |s| {
+            landed += u64::from(std::hint::black_box(s).landed)
+        });
+        landed
+    });
+    std::hint::black_box(segments);
+    start.elapsed().as_secs_f64()
+}
+
+/// One thread count's medians: seconds per run of each part.
+struct TraceTimes {
+    threads: usize,
+    random_rate: f64,
+    replayed_rate: f64,
+    tracer_rate: f64,
+    photon_rate: f64,
+    segment_rate: f64,
+    /// Seconds per run: the replayed queries, emission alone, tracing without storing,
+    /// the whole tracer (into a store whose memory it reuses, as batch after batch does),
+    /// and the whole tracer into fresh memory (the first batch of a process).
+    replay: f64,
+    emission: f64,
+    unstored: f64,
+    full: f64,
+    fresh: f64,
 }
 
 pub fn trace(
@@ -78,7 +143,7 @@ pub fn trace(
     let repeats = repeats.max(1);
     let (_temp, path) = tree_or(scene_path)?;
     let scene = load_scene(&path, &LoadFlags::local(light.clone()))?;
-    let bvh = build_bvh(&scene)?;
+    let bvh = build_bvh(&scene, photons as f64 * detp::bvh::QUERIES_PER_PHOTON)?.bvh;
     let tracer = Tracer::new(&scene, &bvh);
     if tracer.emitters().is_empty() {
         return Err(Failure::Input(format!(
@@ -92,48 +157,102 @@ pub fn trace(
         seed: 1,
         max_bounces: 100,
     };
-    let (traced, _) = trace_photons(&tracer, &settings, &|_| {});
+    let (traced, traced_stats) = trace_photons(&tracer, &settings, &|_| {});
     let replay = replayed_rays(&traced, scene.extent() / 32768.0);
     println!(
-        "scene {} ({} triangles), {photons} photons per run, median of {repeats} runs",
+        "scene {} ({} triangles), {photons} photons per run ({:.2} segments and {:.2} Embree \
+         queries a photon), median of {repeats} runs",
         path.display(),
-        scene.triangle_count()
+        scene.triangle_count(),
+        traced_stats.segments as f64 / photons.max(1) as f64,
+        traced_stats.rays_cast as f64 / photons.max(1) as f64,
     );
-    println!(
-        "| threads | Embree, random rays | Embree, the tracer's rays replayed | tracer, Embree rays | \
-         tracer / random | tracer / replayed | photons/s | segments/s |"
-    );
-    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    let mut rows = Vec::new();
     for threads in [1usize, 2] {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .map_err(|e| Failure::Internal(e.to_string()))?;
-        let (mut raw, mut replayed, mut tracer_rays, mut photon_rate, mut segment_rate) =
-            (vec![], vec![], vec![], vec![], vec![]);
+        let mut runs: [Vec<f64>; 8] = Default::default();
+        let mut store = RaySet::default();
         pool.install(|| {
             for _ in 0..repeats {
-                raw.push(raw_embree_rate(&bvh, &random));
-                replayed.push(raw_embree_rate(&bvh, &replay));
+                runs[0].push(raw_embree_rate(&bvh, &random));
+                let replayed = raw_embree_rate(&bvh, &replay);
+                runs[1].push(replayed);
+                runs[2].push(traced_stats.rays_cast as f64 / replayed);
+                runs[3].push(emission_seconds(&tracer, &settings));
+                runs[4].push(unstored_trace_seconds(&tracer, &settings));
                 let start = Instant::now();
-                let (set, stats) = trace_photons(&tracer, &settings, &|_| {});
-                let seconds = start.elapsed().as_secs_f64();
-                std::hint::black_box(set.len());
-                tracer_rays.push(stats.rays_cast as f64 / seconds);
-                photon_rate.push(stats.photons as f64 / seconds);
-                segment_rate.push(stats.segments as f64 / seconds);
+                let stats = trace_subset_into(
+                    &tracer,
+                    &settings,
+                    PhotonSubset::ALL,
+                    0,
+                    &|_| {},
+                    &mut store,
+                );
+                runs[5].push(start.elapsed().as_secs_f64());
+                std::hint::black_box(store.len());
+                runs[6].push(stats.rays_cast as f64);
+                let start = Instant::now();
+                let (fresh, _) = trace_photons(&tracer, &settings, &|_| {});
+                runs[7].push(start.elapsed().as_secs_f64());
+                std::hint::black_box(fresh.len());
             }
         });
-        let (raw, replayed, tr) = (median(raw), median(replayed), median(tracer_rays));
+        let [random_rate, replayed_rate, replay, emission, unstored, full, rays, fresh] =
+            runs.map(median);
+        rows.push(TraceTimes {
+            threads,
+            random_rate,
+            replayed_rate,
+            tracer_rate: rays / full,
+            photon_rate: photons as f64 / full,
+            segment_rate: traced_stats.segments as f64 / full,
+            replay,
+            emission,
+            unstored,
+            full,
+            fresh,
+        });
+    }
+    println!(
+        "| threads | Embree, random rays | Embree, the tracer's rays replayed | tracer, Embree rays | \
+         tracer / random | tracer / replayed | photons/s | segments/s |"
+    );
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    for r in &rows {
         println!(
-            "| {threads} | {:.2} M/s | {:.2} M/s | {:.2} M/s | {:.2} | {:.2} | {:.2} M | {:.2} M |",
-            raw / 1e6,
-            replayed / 1e6,
-            tr / 1e6,
-            tr / raw,
-            tr / replayed,
-            median(photon_rate) / 1e6,
-            median(segment_rate) / 1e6
+            "| {} | {:.2} M/s | {:.2} M/s | {:.2} M/s | {:.2} | {:.2} | {:.2} M | {:.2} M |",
+            r.threads,
+            r.random_rate / 1e6,
+            r.replayed_rate / 1e6,
+            r.tracer_rate / 1e6,
+            r.tracer_rate / r.random_rate,
+            r.tracer_rate / r.replayed_rate,
+            r.photon_rate / 1e6,
+            r.segment_rate / 1e6
+        );
+    }
+    println!();
+    println!("where a photon's time goes (wall-clock ns a photon; parts by difference of runs):");
+    println!(
+        "| threads | Embree queries | emission | bounces (sampling, albedo, roulette) | \
+         storing segments | whole tracer | fresh memory's page faults (first run) |"
+    );
+    println!("| --- | --- | --- | --- | --- | --- | --- |");
+    let ns = 1e9 / photons.max(1) as f64;
+    for r in &rows {
+        println!(
+            "| {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | +{:.0} |",
+            r.threads,
+            r.replay * ns,
+            r.emission * ns,
+            (r.unstored - r.emission - r.replay) * ns,
+            (r.full - r.unstored) * ns,
+            r.full * ns,
+            (r.fresh - r.full) * ns
         );
     }
     Ok(())
@@ -241,7 +360,8 @@ fn inner_loop_rate(rays: &RaySet, discs: &[Disc]) -> f64 {
 pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
     let (_temp, path) = tree_or(b.scene.as_deref())?;
     let scene = load_scene(&path, &LoadFlags::local(b.light.clone()))?;
-    let bvh = build_bvh(&scene)?;
+    let most_photons = b.photons.iter().copied().max().unwrap_or(0);
+    let bvh = build_bvh(&scene, most_photons as f64 * detp::bvh::QUERIES_PER_PHOTON)?.bvh;
     let tracer = Tracer::new(&scene, &bvh);
     let device = bvh.device().clone();
     let all = points::vertices(&scene);

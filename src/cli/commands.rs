@@ -2,10 +2,11 @@
 
 use super::progress;
 use super::{Failure, LoadFlags};
-use detp::embree::{Device, TriangleScene};
+use detp::embree::{BuildQuality, Device, TriangleScene};
 use detp::generate::{cornell, forest, room, tree};
 use detp::photon::{trace_photons, write_ray_file, RayFileHeader, TraceSettings, Tracer};
 use detp::scene::{self, AlphaMode, LightKind, LoadOptions, Projection, Scene, NO_LIGHT_ADVICE};
+use serde_json::json;
 use std::path::Path;
 use std::time::Instant;
 
@@ -27,10 +28,49 @@ pub fn load_scene(path: &Path, flags: &LoadFlags) -> Result<Scene, Failure> {
     Ok(scene)
 }
 
-pub fn build_bvh(scene: &Scene) -> Result<TriangleScene, Failure> {
+/// The scene's triangle BVH, with the build quality it was given and the seconds it took.
+pub struct BuiltBvh {
+    pub bvh: TriangleScene,
+    pub quality: BuildQuality,
+    pub seconds: f64,
+}
+
+impl BuiltBvh {
+    /// Notes the quality chosen and the triangles built in a run's statistics (the build
+    /// time is the `bvh_build_seconds` phase).
+    pub fn record(&self, stats: &mut serde_json::Map<String, serde_json::Value>) {
+        stats.insert("bvh_quality".into(), json!(quality_name(self.quality)));
+        stats.insert("bvh_triangles".into(), json!(self.bvh.triangle_count()));
+    }
+}
+
+pub fn quality_name(quality: BuildQuality) -> &'static str {
+    match quality {
+        BuildQuality::Low => "low",
+        BuildQuality::Medium => "medium",
+        BuildQuality::High => "high",
+    }
+}
+
+/// Builds the scene's triangle BVH at `--bvh-quality`, which `auto` resolves from the
+/// `expected_rays` the run will cast.
+pub fn build_bvh(scene: &Scene, expected_rays: f64) -> Result<BuiltBvh, Failure> {
+    let built_triangles = scene.triangles.len()
+        + scene
+            .instanced
+            .iter()
+            .map(|m| m.triangles.len())
+            .sum::<usize>();
+    let quality = super::bvh_quality().resolve(built_triangles, expected_rays);
     let device = Device::new().map_err(|e| Failure::Internal(e.to_string()))?;
-    detp::bvh::build(&device, scene)
-        .map_err(|e| Failure::Internal(format!("{}: {e}", scene.source.display())))
+    let start = Instant::now();
+    let bvh = detp::bvh::build(&device, scene, quality)
+        .map_err(|e| Failure::Internal(format!("{}: {e}", scene.source.display())))?;
+    Ok(BuiltBvh {
+        bvh,
+        quality,
+        seconds: start.elapsed().as_secs_f64(),
+    })
 }
 
 fn rgb(v: glam::Vec3) -> String {
@@ -239,8 +279,9 @@ pub fn trace(
         memory_limit,
         "lower --photons",
     )?;
-    let bvh = build_bvh(&scene)?;
-    let tracer = Tracer::new(&scene, &bvh);
+    let built = build_bvh(&scene, photons as f64 * detp::bvh::QUERIES_PER_PHOTON)?;
+    let bvh = &built.bvh;
+    let tracer = Tracer::new(&scene, bvh);
     if tracer.emitters().is_empty() && photons > 0 {
         return Err(Failure::Input(format!(
             "{}: the scene has no lights and no emissive surfaces: {NO_LIGHT_ADVICE}",
@@ -267,6 +308,12 @@ pub fn trace(
     };
     write_ray_file(out, &header, &rays).map_err(|e| Failure::Input(e.to_string()))?;
     let emitted = stats.emitted_power;
+    println!(
+        "built the triangle BVH ({} quality, {} triangles) in {:.3} s",
+        quality_name(built.quality),
+        bvh.triangle_count(),
+        built.seconds
+    );
     println!(
         "traced {} photons in {:.3} s ({:.0} photons/s): {} segments, {} Embree rays; \
          emitted ({:.4}, {:.4}, {:.4}) W, cut off at {} bounces {:.3e} W",

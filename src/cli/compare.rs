@@ -28,7 +28,8 @@ fn write(path: &Path, text: &str) -> Result<(), Failure> {
 
 pub fn run(args: &CompareArgs) -> Result<(), Failure> {
     let scene = load_scene(&args.scene, &args.load)?;
-    let bvh = build_bvh(&scene)?;
+    // Path-traced references cast far more rays than the scene has triangles.
+    let bvh = build_bvh(&scene, f64::INFINITY)?.bvh;
     std::fs::create_dir_all(&args.out_dir)
         .map_err(|e| Failure::Input(format!("{}: cannot create ({e})", args.out_dir.display())))?;
     let (pts, reference) = match (&args.reference, &args.points) {

@@ -208,8 +208,13 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
         ));
     }
     let scene = load_scene(&args.scene, &args.load)?;
-    let bvh = build_bvh(&scene)?;
     phases.lap("load_seconds");
+    let built = build_bvh(
+        &scene,
+        args.estimation.photons as f64 * detp::bvh::QUERIES_PER_PHOTON,
+    )?;
+    let bvh = &built.bvh;
+    phases.lap("bvh_build_seconds");
     // Photons are traced in the scene as loaded; a refined copy only supplies the points
     // and the mesh the lit glTF carries.
     let refined = vertex_mesh(
@@ -238,7 +243,7 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
     phases.lap("points_seconds");
     let estimate = match estimate(
         &scene,
-        &bvh,
+        bvh,
         &all_points,
         &args.estimation,
         &mut phases,
@@ -246,7 +251,10 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
         "irradiance",
     )? {
         Estimated::Whole(e) => e,
-        Estimated::Part(stats) => return write_part_stats(args.stats.as_deref(), stats, phases),
+        Estimated::Part(mut stats) => {
+            built.record(&mut stats);
+            return write_part_stats(args.stats.as_deref(), stats, phases);
+        }
     };
     let Estimate {
         mut irradiance,
@@ -317,6 +325,7 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
     if let Some(path) = &args.stats {
         stats.insert("scene".into(), json!(args.scene.display().to_string()));
         stats.insert("points".into(), json!(pts.len()));
+        built.record(&mut stats);
         stats.insert("phases".into(), serde_json::Value::Object(phases.seconds));
         stats.insert("peak_memory_bytes".into(), json!(peak_memory_bytes()));
         write_stats(path, &stats)?;

@@ -27,8 +27,46 @@ struct Cli {
     /// Default: half of the machine's memory.
     #[arg(long, global = true, value_name = "SIZE", value_parser = parse_memory)]
     max_memory: Option<u64>,
+    /// Build quality of the triangle BVH, for commands that trace rays: low (Morton
+    /// build: quickest to build, slowest rays), medium (binned SAH), high (SAH with
+    /// spatial splits: slowest to build, quickest rays), or auto: the one that makes build
+    /// time plus the run's expected tracing time smallest, from the triangle count and the
+    /// rays the run will cast (docs/benchmarks.md). Rays hit the same triangles at the same
+    /// distances whichever is built.
+    #[arg(long, global = true, value_enum, default_value = "auto")]
+    bvh_quality: BvhQuality,
     #[command(subcommand)]
     command: Command,
+}
+
+/// `--bvh-quality`.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BvhQuality {
+    Auto,
+    Low,
+    Medium,
+    High,
+}
+
+impl BvhQuality {
+    /// The build quality to use for `triangles` triangles and `expected_rays` rays.
+    pub fn resolve(self, triangles: usize, expected_rays: f64) -> detp::embree::BuildQuality {
+        use detp::embree::BuildQuality;
+        match self {
+            BvhQuality::Auto => detp::bvh::choose_quality(triangles, expected_rays),
+            BvhQuality::Low => BuildQuality::Low,
+            BvhQuality::Medium => BuildQuality::Medium,
+            BvhQuality::High => BuildQuality::High,
+        }
+    }
+}
+
+/// `--bvh-quality` as given on the command line, set once in [`run`].
+static BVH_QUALITY: std::sync::OnceLock<BvhQuality> = std::sync::OnceLock::new();
+
+/// The `--bvh-quality` of this run (auto when none was parsed, as in tests of the library).
+pub fn bvh_quality() -> BvhQuality {
+    BVH_QUALITY.get().copied().unwrap_or(BvhQuality::Auto)
 }
 
 #[derive(Subcommand)]
@@ -891,6 +929,7 @@ pub fn run() -> i32 {
             return 1;
         }
     }
+    BVH_QUALITY.get_or_init(|| cli.bvh_quality);
     let memory_limit = cli
         .max_memory
         .unwrap_or_else(detp::detp::memory::default_limit_bytes);

@@ -109,7 +109,8 @@ pub fn run(
             detp::scene::NO_LIGHT_ADVICE
         )));
     }
-    let bvh = build_bvh(&scene)?;
+    // Path tracing casts far more rays than the scene has triangles.
+    let bvh = build_bvh(&scene, f64::INFINITY)?.bvh;
     let pts = points.load(&scene, settings.seed)?;
     let bar = progress::bar(pts.len() as u64, "points");
     bar.set_prefix("path tracing");

@@ -113,7 +113,10 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
         args.estimation.memory_limit,
         "lower --width, --height or --spp",
     )?;
-    let bvh = build_bvh(&scene)?;
+    phases.lap("load_seconds");
+    let photon_rays = args.estimation.photons as f64 * detp::bvh::QUERIES_PER_PHOTON;
+    let built = build_bvh(&scene, photon_rays + samples as f64)?;
+    let bvh = &built.bvh;
     // Vertex values come from the refined mesh when asked, so primary rays must find its
     // triangles; photons are traced in the scene itself either way.
     let refined = super::irradiance::vertex_mesh(
@@ -125,14 +128,14 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
     )?;
     let mesh = refined.as_ref().unwrap_or(&scene);
     let mesh_bvh = match &refined {
-        Some(r) => Some(build_bvh(r)?),
+        Some(r) => Some(build_bvh(r, samples as f64)?.bvh),
         None => None,
     };
-    phases.lap("load_seconds");
+    phases.lap("bvh_build_seconds");
 
     let hits = render::primary_hits(
         mesh,
-        mesh_bvh.as_ref().unwrap_or(&bvh),
+        mesh_bvh.as_ref().unwrap_or(bvh),
         &view,
         args.samples_side,
     );
@@ -153,7 +156,7 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
         let (points, of_pixel) = render::hit_points(mesh, &hits);
         let e = match estimate(
             &scene,
-            &bvh,
+            bvh,
             &points,
             &args.estimation,
             &mut phases,
@@ -161,8 +164,9 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
             "render --at-pixels",
         )? {
             Estimated::Whole(e) => e,
-            Estimated::Part(stats) => {
-                return write_part_stats(args.stats.as_deref(), stats, phases)
+            Estimated::Part(mut stats) => {
+                built.record(&mut stats);
+                return write_part_stats(args.stats.as_deref(), stats, phases);
             }
         };
         (
@@ -174,7 +178,7 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
         let visible = VisibleVertices::of(mesh, &hits);
         let e = match estimate(
             &scene,
-            &bvh,
+            bvh,
             &visible.points,
             &args.estimation,
             &mut phases,
@@ -182,8 +186,9 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
             "render",
         )? {
             Estimated::Whole(e) => e,
-            Estimated::Part(stats) => {
-                return write_part_stats(args.stats.as_deref(), stats, phases)
+            Estimated::Part(mut stats) => {
+                built.record(&mut stats);
+                return write_part_stats(args.stats.as_deref(), stats, phases);
             }
         };
         (
@@ -255,6 +260,7 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
         );
         stats.insert("points".into(), json!(points));
         stats.insert("preview_exposure".into(), json!(exposure));
+        built.record(&mut stats);
         stats.insert("phases".into(), serde_json::Value::Object(phases.seconds));
         write_stats(path, &stats)?;
     }

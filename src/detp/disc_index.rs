@@ -99,10 +99,7 @@ pub fn estimate_streaming(
                 let mut tests = 0u64;
                 let mut stats = TraceStats::default();
                 for index in range.map(|k| subset.first + k * subset.step) {
-                    let photon = tracer.trace_photon(index, settings, &mut |seg| {
-                        if seg.depth < min_depth {
-                            return;
-                        }
+                    let photon = tracer.trace_photon(index, settings, min_depth, &mut |seg| {
                         tests += u64::from(scene.crossings(
                             seg.origin,
                             seg.direction,

@@ -24,4 +24,4 @@ use v4 as version;
 
 pub use device::{Device, EmbreeError};
 pub use discs::DiscScene;
-pub use triangles::{Hit, HitFilter, InstancedMesh, TriangleMesh, TriangleScene};
+pub use triangles::{BuildQuality, Hit, HitFilter, InstancedMesh, TriangleMesh, TriangleScene};

@@ -42,6 +42,26 @@ pub trait HitFilter: Send + Sync {
     fn stops(&self, triangle: u32, u: f32, v: f32, ray_tag: u32) -> bool;
 }
 
+/// How much work Embree spends building the BVH, for faster queries later
+/// (`RTCBuildQuality`): `Low` is a Morton-code build, `Medium` a binned SAH build, `High`
+/// the SAH build with spatial splits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum BuildQuality {
+    Low,
+    Medium,
+    High,
+}
+
+impl BuildQuality {
+    fn raw(self) -> ffi::RTCBuildQuality {
+        match self {
+            BuildQuality::Low => ffi::RTCBuildQuality::RTC_BUILD_QUALITY_LOW,
+            BuildQuality::Medium => ffi::RTCBuildQuality::RTC_BUILD_QUALITY_MEDIUM,
+            BuildQuality::High => ffi::RTCBuildQuality::RTC_BUILD_QUALITY_HIGH,
+        }
+    }
+}
+
 /// A mesh to build: vertex positions, triangles indexing them, and a filter if some of
 /// its triangles may let rays through.
 pub struct TriangleMesh<'a> {
@@ -138,7 +158,8 @@ unsafe extern "C" fn filter_callback(args: *const ffi::RTCFilterFunctionNArgumen
 }
 
 impl TriangleScene {
-    /// Builds the BVH over `triangles` (indices into `positions`), all opaque.
+    /// Builds the BVH over `triangles` (indices into `positions`), all opaque, at high
+    /// quality.
     pub fn new(
         device: &Device,
         positions: &[Vec3],
@@ -152,16 +173,18 @@ impl TriangleScene {
                 filter: None,
             },
             Vec::new(),
+            BuildQuality::High,
         )
     }
 
-    /// Builds the BVH of a world-space mesh and instanced meshes. Indices must be in range
-    /// and positions finite; this checks both, because Embree would read out of bounds or
-    /// build garbage otherwise.
+    /// Builds the BVH of a world-space mesh and instanced meshes at `quality`. Indices
+    /// must be in range and positions finite; this checks both, because Embree would read
+    /// out of bounds or build garbage otherwise.
     pub fn build(
         device: &Device,
         world: TriangleMesh,
         instanced: Vec<InstancedMesh>,
+        quality: BuildQuality,
     ) -> Result<TriangleScene, EmbreeError> {
         check_mesh(&world)?;
         let mut total = world.triangles.len() as u64;
@@ -211,10 +234,7 @@ impl TriangleScene {
                 unsafe {
                     ffi::rtcAttachGeometry(child, geometry);
                     ffi::rtcReleaseGeometry(geometry);
-                    ffi::rtcSetSceneBuildQuality(
-                        child,
-                        ffi::RTCBuildQuality::RTC_BUILD_QUALITY_HIGH,
-                    );
+                    ffi::rtcSetSceneBuildQuality(child, quality.raw());
                     ffi::rtcCommitScene(child);
                 }
                 device.take_error()?;
@@ -250,7 +270,7 @@ impl TriangleScene {
         }
         // SAFETY: live scene; every geometry attached is committed.
         unsafe {
-            ffi::rtcSetSceneBuildQuality(raw, ffi::RTCBuildQuality::RTC_BUILD_QUALITY_HIGH);
+            ffi::rtcSetSceneBuildQuality(raw, quality.raw());
             ffi::rtcCommitScene(raw);
         }
         device.take_error()?;
@@ -343,6 +363,7 @@ impl TriangleScene {
         &self.device
     }
 
+    #[inline]
     fn resolve(&self, raw: RawHit) -> Hit {
         match self.instances.get(raw.instance.wrapping_sub(1) as usize) {
             Some(&(base, normal_matrix)) if raw.instance != ffi::RTC_INVALID_GEOMETRY_ID => Hit {

@@ -32,7 +32,7 @@
 //!
 //! let scene = load("scenes/cornell-box.gltf".as_ref(), &LoadOptions::default()).unwrap();
 //! let device = Device::new().unwrap();
-//! let bvh = detp::bvh::build(&device, &scene).unwrap();
+//! let bvh = detp::bvh::build(&device, &scene, detp::embree::BuildQuality::Medium).unwrap();
 //! let points = detp::detp::points::samples(&scene, 100, 1);
 //! let options = Options { photons: 200_000, ..Options::default() };
 //! let result = estimate(&scene, &bvh, &points, &options, &|_| {}).unwrap();

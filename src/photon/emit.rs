@@ -235,7 +235,7 @@ fn uniform_sphere(rng: &mut PhotonRng) -> Vec3 {
 }
 
 /// Cosine-distributed unit direction about the unit normal `n` (Malley's method).
-pub(crate) fn cosine_hemisphere(n: Vec3, rng: &mut PhotonRng) -> Vec3 {
+pub fn cosine_hemisphere(n: Vec3, rng: &mut PhotonRng) -> Vec3 {
     let (x, y) = uniform_disc(rng);
     let z = (1.0 - x * x - y * y).max(0.0).sqrt();
     let (t, b) = orthonormal_basis(n);

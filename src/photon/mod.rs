@@ -11,10 +11,11 @@ mod rays;
 mod rng;
 mod trace;
 
-pub use emit::{EmissionSample, Emitter, EmitterTable};
+pub use emit::{cosine_hemisphere, EmissionSample, Emitter, EmitterTable};
 pub use rayfile::{read_ray_file, write_ray_file, RayFileError, RayFileHeader, RAY_FILE_VERSION};
 pub use rays::{RaySet, Segment, BYTES_PER_SEGMENT};
 pub use rng::PhotonRng;
 pub use trace::{
-    trace_photons, trace_subset, PhotonSubset, TraceSettings, TraceStats, Tracer, TRACE_CHUNK,
+    trace_photons, trace_subset, trace_subset_into, PhotonSubset, TraceSettings, TraceStats,
+    Tracer, TRACE_CHUNK,
 };

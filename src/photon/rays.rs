@@ -111,14 +111,36 @@ impl RaySet {
         (0..self.len()).map(|i| self.get(i))
     }
 
-    /// The segments of `chunks`, in order, allocated once at their final size.
-    pub fn from_chunks(chunks: &[Vec<Segment>]) -> RaySet {
-        let total = chunks.iter().map(Vec::len).sum();
-        let mut set = RaySet::with_capacity(total);
-        for segment in chunks.iter().flatten() {
-            set.push(segment);
-        }
-        set
+    /// Appends the segments of `other`, in order.
+    pub fn append(&mut self, other: &RaySet) {
+        self.origin_x.extend_from_slice(&other.origin_x);
+        self.origin_y.extend_from_slice(&other.origin_y);
+        self.origin_z.extend_from_slice(&other.origin_z);
+        self.dir_x.extend_from_slice(&other.dir_x);
+        self.dir_y.extend_from_slice(&other.dir_y);
+        self.dir_z.extend_from_slice(&other.dir_z);
+        self.t_hit.extend_from_slice(&other.t_hit);
+        self.t_end.extend_from_slice(&other.t_end);
+        self.power_r.extend_from_slice(&other.power_r);
+        self.power_g.extend_from_slice(&other.power_g);
+        self.power_b.extend_from_slice(&other.power_b);
+        self.flags.extend_from_slice(&other.flags);
+    }
+
+    /// Removes every segment, keeping the memory for the next ones.
+    pub fn clear(&mut self) {
+        self.origin_x.clear();
+        self.origin_y.clear();
+        self.origin_z.clear();
+        self.dir_x.clear();
+        self.dir_y.clear();
+        self.dir_z.clear();
+        self.t_hit.clear();
+        self.t_end.clear();
+        self.power_r.clear();
+        self.power_g.clear();
+        self.power_b.clear();
+        self.flags.clear();
     }
 
     pub fn with_capacity(n: usize) -> RaySet {

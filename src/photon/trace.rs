@@ -7,7 +7,9 @@ use crate::embree::TriangleScene;
 use crate::geom::{offset_off_surface, sphere_exit};
 use crate::scene::Scene;
 use glam::{DVec3, Vec3};
-use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Mutex, PoisonError};
 
 /// What to trace.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -33,8 +35,10 @@ impl Default for TraceSettings {
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct TraceStats {
     pub photons: u64,
+    /// Segments of every path, kept or not.
     pub segments: u64,
-    /// Closest-hit queries made to Embree (two per landed segment: first and second hit).
+    /// Closest-hit queries made to Embree: one per segment, and a second (where it ends)
+    /// per landed segment that is kept.
     pub rays_cast: u64,
     /// Power leaving the lights, summed over photons (W, RGB).
     pub emitted_power: DVec3,
@@ -63,6 +67,48 @@ pub struct Tracer<'a> {
     bound_radius: f32,
     /// How far short of the second surface a segment ends.
     end_margin: f32,
+    albedo: AlbedoTable,
+}
+
+/// Albedo by triangle for the photons' bounces, where it is the material's own constant:
+/// a byte per world triangle naming its material keeps the table in cache beside
+/// Embree's working set (four-byte indices into `Scene::materials` missed it), for the
+/// same values `Scene::albedo_at` gives.
+struct AlbedoTable {
+    /// Material per world triangle; empty where the scene's own lookup is needed (vertex
+    /// colours, or more than 255 materials).
+    material: Vec<u8>,
+    /// Albedo per material; `None` for textured ones, which the scene looks up.
+    albedo: Vec<Option<Vec3>>,
+}
+
+impl AlbedoTable {
+    fn new(scene: &Scene) -> AlbedoTable {
+        let coloured =
+            !scene.colors.is_empty() || scene.instanced.iter().any(|m| !m.colors.is_empty());
+        if coloured || scene.materials.len() > usize::from(u8::MAX) {
+            return AlbedoTable {
+                material: Vec::new(),
+                albedo: Vec::new(),
+            };
+        }
+        AlbedoTable {
+            material: scene.triangle_materials.iter().map(|&m| m as u8).collect(),
+            albedo: scene
+                .materials
+                .iter()
+                .map(|m| m.base_color_texture.is_none().then_some(m.albedo))
+                .collect(),
+        }
+    }
+
+    #[inline]
+    fn at(&self, scene: &Scene, triangle: u32, u: f32, v: f32) -> Vec3 {
+        self.material
+            .get(triangle as usize)
+            .and_then(|&m| self.albedo[usize::from(m)])
+            .unwrap_or_else(|| scene.albedo_at(triangle, u, v))
+    }
 }
 
 impl<'a> Tracer<'a> {
@@ -80,6 +126,7 @@ impl<'a> Tracer<'a> {
             // 2^-14 of the scene: some hundred times the f32 rounding of a hit point
             // anywhere in it, so the far surface's own discs are never counted by luck.
             end_margin: extent * (1.0 / 16384.0),
+            albedo: AlbedoTable::new(scene),
         }
     }
 
@@ -96,41 +143,112 @@ impl<'a> Tracer<'a> {
         sphere_exit(origin, direction, self.bound_centre, self.bound_radius)
     }
 
-    /// Traces photon `index` of `count`, handing each segment to `sink` in path order.
+    /// Where a segment that lands at `t_hit` (at `point`, on a surface whose normal
+    /// towards the ray's side is `facing`) ends. Paper §2.1: it runs on through the
+    /// surface to the second intersection, so that discs of a concave corner are not
+    /// shadowed, and stops `end_margin` short of it.
+    #[inline]
+    fn segment_end(
+        &self,
+        origin: Vec3,
+        direction: Vec3,
+        point: Vec3,
+        facing: Vec3,
+        t_hit: f32,
+        tag: u32,
+    ) -> f32 {
+        let away = -facing;
+        let through = offset_off_surface(point, away, self.extent);
+        match self
+            .bvh
+            .intersect_tagged(through, direction, 0.0, f32::INFINITY, !tag)
+        {
+            Some(second) => {
+                // `through` sits `lift` off the first surface's plane; stepping back along
+                // the ray by lift/cos returns to that plane, so the second hit is at that
+                // distance plus `second.t` beyond the first.
+                let lift = (through - point).dot(away);
+                let cos = direction.dot(away).max(1e-6);
+                let t_second = t_hit + lift / cos + second.t;
+                t_second - self.end_margin.min(0.5 * (t_second - t_hit)).max(0.0)
+            }
+            None => self.bound_exit(origin, direction).max(t_hit),
+        }
+    }
+
+    /// Traces photon `index` of `settings.photons`, handing each segment of bounce depth
+    /// `keep_from` or more to `sink` in path order. Shallower segments are traced only to
+    /// their landing, which starts the rest of the path: their extent past it (the
+    /// second-hit query) is never needed, so it is not asked for.
     pub fn trace_photon(
         &self,
         index: u64,
         settings: &TraceSettings,
+        keep_from: u8,
         sink: &mut impl FnMut(Segment),
     ) -> TraceStats {
-        let mut stats = TraceStats {
-            photons: 1,
-            ..TraceStats::default()
-        };
+        let mut path = self.start_path(index, settings);
+        while path.alive {
+            self.advance(&mut path, settings, keep_from, sink);
+        }
+        path.stats
+    }
+
+    /// Photon `index` leaving its emitter, before its first segment.
+    fn start_path(&self, index: u64, settings: &TraceSettings) -> Path {
         let mut rng = PhotonRng::for_photon(settings.seed, index);
-        let Some(emission) = self
+        let emission = self
             .emitters
-            .emit(self.scene, index, settings.photons, &mut rng)
-        else {
-            return stats;
+            .emit(self.scene, index, settings.photons, &mut rng);
+        let mut path = Path {
+            index,
+            rng,
+            origin: Vec3::ZERO,
+            direction: Vec3::ZERO,
+            power: Vec3::ZERO,
+            depth: 0,
+            alive: emission.is_some(),
+            stats: TraceStats {
+                photons: 1,
+                ..TraceStats::default()
+            },
         };
-        stats.emitted_power = emission.power.as_dvec3();
-        let (mut origin, mut direction, mut power) =
-            (emission.origin, emission.direction, emission.power);
+        if let Some(e) = emission {
+            path.stats.emitted_power = e.power.as_dvec3();
+            (path.origin, path.direction, path.power) = (e.origin, e.direction, e.power);
+        }
+        path
+    }
+
+    /// Follows `path` along one segment: to its landing (or out of the scene), hands the
+    /// segment to `sink` if it is kept, and bounces or ends the path there.
+    #[inline]
+    fn advance(
+        &self,
+        path: &mut Path,
+        settings: &TraceSettings,
+        keep_from: u8,
+        sink: &mut impl FnMut(Segment),
+    ) {
+        let (origin, direction, power, depth) =
+            (path.origin, path.direction, path.power, path.depth);
         let max_depth = settings.max_bounces.min(MAX_DEPTH);
-        for depth in 0..=max_depth {
-            stats.rays_cast += 1;
-            // The photon's own bits for surfaces that cover partly (alpha BLEND).
-            let tag = (index as u32 ^ settings.seed as u32)
-                ^ (u32::from(depth) << 26)
-                ^ ((index >> 32) as u32).rotate_left(13);
-            let Some(hit) = self
-                .bvh
-                .intersect_tagged(origin, direction, 0.0, f32::INFINITY, tag)
-            else {
-                let t_exit = self.bound_exit(origin, direction);
-                if t_exit > 0.0 {
-                    stats.segments += 1;
+        let stats = &mut path.stats;
+        stats.rays_cast += 1;
+        // The photon's own bits for surfaces that cover partly (alpha BLEND).
+        let tag = (path.index as u32 ^ settings.seed as u32)
+            ^ (u32::from(depth) << 26)
+            ^ ((path.index >> 32) as u32).rotate_left(13);
+        let kept = depth >= keep_from;
+        path.alive = false;
+        let Some(hit) = self
+            .bvh
+            .intersect_tagged(origin, direction, 0.0, f32::INFINITY, tag)
+        else {
+            let t_exit = self.bound_exit(origin, direction);
+            if t_exit > 0.0 {
+                stats.segments += 1;
+                if kept {
                     sink(Segment {
                         origin,
                         direction,
@@ -141,63 +259,61 @@ impl<'a> Tracer<'a> {
                         landed: false,
                     });
                 }
-                return stats;
-            };
-            let point = origin + hit.t * direction;
-            let normal = hit.normal.normalize();
-            let facing = if normal.dot(direction) < 0.0 {
-                normal
-            } else {
-                -normal
-            };
+            }
+            return;
+        };
+        let point = origin + hit.t * direction;
+        let normal = hit.normal.normalize();
+        let facing = if normal.dot(direction) < 0.0 {
+            normal
+        } else {
+            -normal
+        };
 
-            // Paper §2.1: the segment runs on through the surface it lands on, to the
-            // second intersection, so that discs of a concave corner are not shadowed.
+        stats.segments += 1;
+        if kept {
             stats.rays_cast += 1;
-            let away = -facing;
-            let through = offset_off_surface(point, away, self.extent);
-            let t_end =
-                match self
-                    .bvh
-                    .intersect_tagged(through, direction, 0.0, f32::INFINITY, !tag)
-                {
-                    Some(second) => {
-                        // `through` sits `lift` off the first surface's plane; stepping back
-                        // along the ray by lift/cos returns to that plane, so the second hit
-                        // is at that distance plus `second.t` beyond the first.
-                        let lift = (through - point).dot(away);
-                        let cos = direction.dot(away).max(1e-6);
-                        let t_second = hit.t + lift / cos + second.t;
-                        t_second - self.end_margin.min(0.5 * (t_second - hit.t)).max(0.0)
-                    }
-                    None => self.bound_exit(origin, direction).max(hit.t),
-                };
-            stats.segments += 1;
             sink(Segment {
                 origin,
                 direction,
                 t_hit: hit.t,
-                t_end,
+                t_end: self.segment_end(origin, direction, point, facing, hit.t, tag),
                 power,
                 depth,
                 landed: true,
             });
-
-            let albedo = self.scene.albedo_at(hit.triangle, hit.u, hit.v);
-            if depth == max_depth {
-                stats.truncated_power = (power * albedo).as_dvec3();
-                return stats;
-            }
-            let survival = albedo.max_element().min(1.0);
-            if survival <= 0.0 || rng.uniform() >= survival {
-                return stats;
-            }
-            power *= albedo / survival;
-            direction = cosine_hemisphere(facing, &mut rng);
-            origin = offset_off_surface(point, facing, self.extent);
         }
-        stats
+
+        let albedo = self.albedo.at(self.scene, hit.triangle, hit.u, hit.v);
+        if depth == max_depth {
+            stats.truncated_power = (power * albedo).as_dvec3();
+            return;
+        }
+        let survival = albedo.max_element().min(1.0);
+        if survival <= 0.0 || path.rng.uniform() >= survival {
+            return;
+        }
+        path.power = power * (albedo / survival);
+        path.direction = cosine_hemisphere(facing, &mut path.rng);
+        path.origin = offset_off_surface(point, facing, self.extent);
+        path.depth = depth + 1;
+        path.alive = true;
     }
+}
+
+/// A photon's path in progress: where its next segment starts and what it carries.
+struct Path {
+    index: u64,
+    rng: PhotonRng,
+    origin: Vec3,
+    direction: Vec3,
+    power: Vec3,
+    /// Bounces so far: the depth of the next segment.
+    depth: u8,
+    /// Whether the path goes on (false once it has left the scene, been absorbed, or run
+    /// out of bounces).
+    alive: bool,
+    stats: TraceStats,
 }
 
 /// Which photons of a run to trace: indices `first`, `first + step`, … below the run's
@@ -238,8 +354,8 @@ pub fn trace_photons(
 /// Traces the photons of `subset` (of a run of `settings.photons`) in index order and
 /// keeps their segments of bounce depth `min_depth` or more: 0 keeps every segment, 1
 /// only the light that has bounced at least once (the indirect light, when direct light
-/// is computed by shadow rays). Shallower segments are still traced, since their landing
-/// starts the path, but not stored.
+/// is computed by shadow rays). Shallower segments are still traced to their landing,
+/// which starts the path, but not stored.
 pub fn trace_subset(
     tracer: &Tracer,
     settings: &TraceSettings,
@@ -247,33 +363,84 @@ pub fn trace_subset(
     min_depth: u8,
     progress: &(dyn Fn(u64) + Sync),
 ) -> (RaySet, TraceStats) {
+    let mut store = RaySet::default();
+    let stats = trace_subset_into(tracer, settings, subset, min_depth, progress, &mut store);
+    (store, stats)
+}
+
+/// Chunks traced but not yet appended, and the store they are appended to in chunk order.
+struct OrderedStore<'s> {
+    store: &'s mut RaySet,
+    stats: TraceStats,
+    next_chunk: u64,
+    waiting: BTreeMap<u64, (RaySet, TraceStats)>,
+    /// Emptied chunk buffers, whose memory the next chunks reuse.
+    spare: Vec<RaySet>,
+}
+
+/// [`trace_subset`] into `store`, which is emptied first and whose memory is reused: a
+/// caller tracing batch after batch pays the system for fresh pages once, not per batch.
+///
+/// Workers take chunks of [`TRACE_CHUNK`] photons in index order, trace each into a
+/// chunk buffer (recycled, so its pages stay mapped), and append finished chunks to the
+/// store strictly in chunk order. The store is filled in one pass with no intermediate
+/// copy of the whole run, and its contents and the summed stats are the same for any
+/// number of threads.
+pub fn trace_subset_into(
+    tracer: &Tracer,
+    settings: &TraceSettings,
+    subset: PhotonSubset,
+    min_depth: u8,
+    progress: &(dyn Fn(u64) + Sync),
+    store: &mut RaySet,
+) -> TraceStats {
+    store.clear();
     let count = subset.len(settings.photons);
     let chunks = count.div_ceil(TRACE_CHUNK);
-    // Each chunk keeps its segments as one array of structs (one push per segment); the
-    // structure-of-arrays store is then filled once, at its final size.
-    let parts: Vec<(Vec<Segment>, TraceStats)> = (0..chunks)
-        .into_par_iter()
-        .map(|c| {
-            let range = c * TRACE_CHUNK..((c + 1) * TRACE_CHUNK).min(count);
-            let done = range.end - range.start;
-            let mut segments = Vec::with_capacity(2 * done as usize);
-            let mut stats = TraceStats::default();
-            for k in range {
-                let index = subset.first + k * subset.step;
-                stats.add(&tracer.trace_photon(index, settings, &mut |s| {
-                    if s.depth >= min_depth {
-                        segments.push(s)
-                    }
-                }));
-            }
-            progress(done);
-            (segments, stats)
-        })
-        .collect();
-    let mut stats = TraceStats::default();
-    for (_, part) in &parts {
-        stats.add(part);
-    }
-    let segments: Vec<Vec<Segment>> = parts.into_iter().map(|(s, _)| s).collect();
-    (RaySet::from_chunks(&segments), stats)
+    let next_to_trace = AtomicU64::new(0);
+    let ordered = Mutex::new(OrderedStore {
+        store,
+        stats: TraceStats::default(),
+        next_chunk: 0,
+        waiting: BTreeMap::new(),
+        spare: Vec::new(),
+    });
+    let lock = || ordered.lock().unwrap_or_else(PoisonError::into_inner);
+    let workers = rayon::current_num_threads().min(chunks as usize);
+    rayon::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|_| loop {
+                let c = next_to_trace.fetch_add(1, Ordering::Relaxed);
+                if c >= chunks {
+                    break;
+                }
+                let mut buffer = lock().spare.pop().unwrap_or_default();
+                let range = c * TRACE_CHUNK..((c + 1) * TRACE_CHUNK).min(count);
+                let done = range.end - range.start;
+                let mut stats = TraceStats::default();
+                for k in range {
+                    let index = subset.first + k * subset.step;
+                    stats.add(
+                        &tracer.trace_photon(index, settings, min_depth, &mut |s| buffer.push(&s)),
+                    );
+                }
+                progress(done);
+                let mut o = lock();
+                o.waiting.insert(c, (buffer, stats));
+                loop {
+                    let next = o.next_chunk;
+                    let Some((mut part, part_stats)) = o.waiting.remove(&next) else {
+                        break;
+                    };
+                    o.store.append(&part);
+                    o.stats.add(&part_stats);
+                    o.next_chunk += 1;
+                    part.clear();
+                    o.spare.push(part);
+                }
+            });
+        }
+    });
+    let o = ordered.into_inner().unwrap_or_else(PoisonError::into_inner);
+    o.stats
 }

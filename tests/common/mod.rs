@@ -61,9 +61,10 @@ pub fn load_scene(path: &Path) -> Scene {
     load(path, &LoadOptions::default()).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// The scene's BVH at the quality runs of the tests' size get (`auto`).
 pub fn bvh(scene: &Scene) -> TriangleScene {
     let device = Device::new().expect("Embree device");
-    detp::bvh::build(&device, scene).expect("BVH")
+    detp::bvh::build(&device, scene, detp::embree::BuildQuality::Medium).expect("BVH")
 }
 
 /// A square of side `side` in the plane y = `height`, centred on the y axis, front face
