@@ -45,6 +45,12 @@ pub struct EmitterTable {
     /// Cumulative selection probability, ending at 1.
     cdf: Vec<f64>,
     total_power: Vec3,
+    /// The disc a directional light or the sky emits from: the bounds' centre and
+    /// circumscribed radius (computed once here, not per photon).
+    centre: Vec3,
+    radius: f32,
+    /// Per emitter: for a directional light, the frame (t, b) across its direction.
+    frames: Vec<(Vec3, Vec3)>,
 }
 
 impl EmitterTable {
@@ -86,12 +92,24 @@ impl EmitterTable {
             })
             .collect();
         let total_power = power.iter().map(|p| p.as_dvec3()).sum::<DVec3>().as_vec3();
+        let frames = emitters
+            .iter()
+            .map(|e| match e {
+                Emitter::Light(i) if scene.lights[*i].kind == LightKind::Directional => {
+                    orthonormal_basis(scene.lights[*i].direction)
+                }
+                _ => (Vec3::ZERO, Vec3::ZERO),
+            })
+            .collect();
         EmitterTable {
             emitters,
             power,
             grids,
             cdf,
             total_power,
+            centre: scene.bounds.centre(),
+            radius: scene.bounding_radius(),
+            frames,
         }
     }
 
@@ -154,10 +172,10 @@ impl EmitterTable {
                         spot_direction(light.direction, inner_cone, outer_cone, rng),
                     ),
                     LightKind::Directional => {
-                        let radius = scene.bounding_radius();
-                        let (t, b) = orthonormal_basis(light.direction);
+                        let radius = self.radius;
+                        let (t, b) = self.frames[k];
                         let (x, y) = uniform_disc(rng);
-                        let centre = scene.bounds.centre() - light.direction * radius;
+                        let centre = self.centre - light.direction * radius;
                         (centre + radius * (x * t + y * b), light.direction)
                     }
                 }
@@ -195,11 +213,11 @@ impl EmitterTable {
                 (origin, cosine_hemisphere(side, rng))
             }
             Emitter::Sky => {
-                let radius = scene.bounding_radius();
+                let radius = self.radius;
                 let towards_sky = upper_hemisphere(rng);
                 let (t, b) = orthonormal_basis(towards_sky);
                 let (x, y) = uniform_disc(rng);
-                let centre = scene.bounds.centre() + towards_sky * radius;
+                let centre = self.centre + towards_sky * radius;
                 (centre + radius * (x * t + y * b), -towards_sky)
             }
         };
