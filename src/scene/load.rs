@@ -33,8 +33,10 @@ pub struct LoadOptions {
 /// World-space geometry gathered before the frame is chosen.
 struct Gathered {
     positions: Vec<DVec3>,
-    /// Shading normal per vertex, when the file gives a usable one.
-    normals: Vec<Option<DVec3>>,
+    /// Unit shading normal per vertex, normalised in f64 and rounded to the f32 the scene
+    /// keeps; zero where the file gives none usable (a rounded unit vector never is).
+    /// Empty until a primitive has normals.
+    normals: Vec<Vec3>,
     /// Texture coordinate sets 0 and 1 per vertex; empty until a primitive has either, then
     /// zero for the vertices of primitives without.
     texcoords: Vec<[Vec2; 2]>,
@@ -80,15 +82,18 @@ fn mesh_uses(document: &gltf::Document, scene: &gltf::Scene) -> Vec<u32> {
 pub fn load(path: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
     let bytes =
         std::fs::read(path).map_err(|e| SceneError::new(path, format!("cannot read ({e})")))?;
-    load_bytes(path, &bytes, options)
+    load_owned(path, bytes, options)
 }
 
 /// Loads a glTF scene from its bytes; `path` names it in messages, and relative buffer
 /// URIs are resolved beside it.
 pub fn load_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Scene, SceneError> {
-    check_glb_header(path, bytes)?;
-    let gltf::Gltf { document, blob } = gltf::Gltf::from_slice_without_validation(bytes)
-        .map_err(|e| SceneError::new(path, format!("not a valid glTF 2.0 file ({e})")))?;
+    load_owned(path, bytes.to_vec(), options)
+}
+
+fn load_owned(path: &Path, bytes: Vec<u8>, options: &LoadOptions) -> Result<Scene, SceneError> {
+    check_glb_header(path, &bytes)?;
+    let (document, blob) = parse(path, bytes)?;
     extensions::check_required(path, &document)?;
     validate(path, &document)?;
     let buffers = load_buffers(path, &document, blob, options.allow_external_files)?;
@@ -214,10 +219,44 @@ pub fn load_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Sc
         }
         stack.extend(node.children().map(|c| (c, world)));
     }
+    // Every attribute is gathered: the file's bytes need not outlive the walk.
+    drop(views);
+    drop(buffers);
     let placed = placed.into_values().collect();
     let mut scene = finish(path, gathered, placed, materials, lights, cameras, report);
     scene.textures = textures;
     Ok(scene)
+}
+
+/// The document, and a GLB's binary chunk: the file's own bytes, moved to the chunk's start
+/// in place, so the file is never held twice.
+fn parse(path: &Path, mut bytes: Vec<u8>) -> Result<(gltf::Document, Option<Vec<u8>>), SceneError> {
+    let invalid =
+        |e: gltf::Error| SceneError::new(path, format!("not a valid glTF 2.0 file ({e})"));
+    let json = |slice: &[u8]| {
+        gltf::json::deserialize::from_slice(slice)
+            .map(gltf::Document::from_json_without_validation)
+            .map_err(|e| invalid(e.into()))
+    };
+    if !bytes.starts_with(b"glTF") {
+        return Ok((json(&bytes)?, None));
+    }
+    let glb = gltf::Glb::from_slice(&bytes).map_err(invalid)?;
+    let document = json(&glb.json)?;
+    // The BIN chunk's data follows the 12-byte file header, the JSON chunk's 8-byte header
+    // and data, and its own 8-byte header.
+    let bin = glb.bin.as_deref().map(|bin| {
+        let start = 12 + 8 + glb.json.len() + 8;
+        debug_assert!(std::ptr::eq(bytes[start..].as_ptr(), bin.as_ptr()));
+        start..start + bin.len()
+    });
+    drop(glb);
+    let blob = bin.map(|chunk| {
+        bytes.truncate(chunk.end);
+        bytes.drain(..chunk.start);
+        bytes
+    });
+    Ok((document, blob))
 }
 
 /// A GLB's declared length must cover its 12-byte header and lie within the file: the glTF
@@ -452,9 +491,14 @@ fn gather_primitive(
     }
 
     let base = out.positions.len();
+    out.positions.reserve(vertex_count);
     // Once any primitive has the attribute, every vertex gets a value.
+    let with_normals = local_normals.is_some() || !out.normals.is_empty();
     let with_texcoords = uv.iter().any(Option::is_some) || !out.texcoords.is_empty();
     let with_colors = color.is_some() || !out.colors.is_empty();
+    if with_normals {
+        out.normals.resize(base, Vec3::ZERO);
+    }
     if with_texcoords {
         out.texcoords.resize(base, [Vec2::ZERO; 2]);
     }
@@ -465,15 +509,17 @@ fn gather_primitive(
     for (i, p) in local_positions.chunks_exact(3).enumerate() {
         let p = DVec3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
         out.positions.push(world.transform_point3(p));
-        let n = local_normals
-            .as_ref()
-            .map(|(normals, _)| {
-                let n = &normals[3 * i..3 * i + 3];
-                let n = DVec3::new(f64::from(n[0]), f64::from(n[1]), f64::from(n[2]));
-                (normal_matrix * n).normalize_or_zero()
-            })
-            .filter(|n| n.is_finite() && *n != DVec3::ZERO);
-        out.normals.push(n);
+        if with_normals {
+            let n = local_normals
+                .as_ref()
+                .map(|(normals, _)| {
+                    let n = &normals[3 * i..3 * i + 3];
+                    let n = DVec3::new(f64::from(n[0]), f64::from(n[1]), f64::from(n[2]));
+                    (normal_matrix * n).normalize_or_zero()
+                })
+                .filter(|n| n.is_finite() && *n != DVec3::ZERO);
+            out.normals.push(n.map_or(Vec3::ZERO, DVec3::as_vec3));
+        }
         if with_texcoords {
             let set = |s: &Option<(Vec<f32>, usize)>, report: &mut LoadReport| {
                 s.as_ref().map_or(Vec2::ZERO, |(v, _)| {
@@ -503,25 +549,29 @@ fn gather_primitive(
             out.colors.push(c);
         }
     }
+    let flat = local_normals.is_none();
+    // Each array is dropped once read, so the peak holds one form of the data at a time.
+    drop((local_positions, local_normals, uv, color));
     let flip = DMat3::from_mat4(*world).determinant() < 0.0;
     let material = primitive
         .material()
         .index()
         .map_or(default_material, |i| i as u32);
     let mut triangles = assemble_triangles(mode, &indices);
+    drop(indices);
     if flip {
         for tri in &mut triangles {
             tri.swap(1, 2);
         }
     }
-    if local_normals.is_none() {
+    if flat {
         split_creases(&mut triangles, base, out);
     }
     let base = base as u32;
-    for tri in triangles {
-        out.triangles.push(tri.map(|i| base + i));
-        out.triangle_materials.push(material);
-    }
+    out.triangles
+        .extend(triangles.iter().map(|tri| tri.map(|i| base + i)));
+    out.triangle_materials
+        .extend(std::iter::repeat_n(material, triangles.len()));
     Ok(())
 }
 
@@ -534,40 +584,57 @@ const SAME_FACING: f64 = 0.999_847_7;
 /// facing, so that the geometric normal `finish` gives each copy is its triangles' own.
 /// `triangles` index the primitive's vertices, which start at `base` in `out`.
 fn split_creases(triangles: &mut [[u32; 3]], base: usize, out: &mut Gathered) {
+    const NONE: u32 = u32::MAX;
+    let unit_normal = |tri: [u32; 3], positions: &[DVec3]| {
+        let [a, b, c] = tri.map(|i| positions[base + i as usize]);
+        (b - a).cross(c - a).normalize_or_zero()
+    };
+    // Per vertex of the primitive, copies included: the triangle whose facing it takes
+    // (its normal is recomputed when compared: a copy has its original's position, so it
+    // is the same), and the vertex's next copy; NONE for none.
     let vertex_count = out.positions.len() - base;
-    let mut facing: Vec<Option<DVec3>> = vec![None; vertex_count];
-    let mut copies: std::collections::HashMap<u32, Vec<(DVec3, u32)>> = Default::default();
-    for tri in triangles {
-        let [a, b, c] = tri.map(|i| out.positions[base + i as usize]);
-        let n = (b - a).cross(c - a).normalize_or_zero();
+    let mut facing = vec![NONE; vertex_count];
+    let mut next_copy = vec![NONE; vertex_count];
+    for t in 0..triangles.len() {
+        let n = unit_normal(triangles[t], &out.positions);
         if n == DVec3::ZERO {
             continue; // degenerate or non-finite: `finish` drops it
         }
-        for v in tri.iter_mut() {
-            match facing[*v as usize] {
-                None => facing[*v as usize] = Some(n),
-                Some(m) if m.dot(n) > SAME_FACING => {}
-                Some(_) => {
-                    let list = copies.entry(*v).or_default();
-                    *v = match list.iter().find(|(m, _)| m.dot(n) > SAME_FACING) {
-                        Some(&(_, copy)) => copy,
-                        None => {
-                            let original = base + *v as usize;
-                            let copy = (out.positions.len() - base) as u32;
-                            out.positions.push(out.positions[original]);
-                            out.normals.push(None);
-                            if !out.texcoords.is_empty() {
-                                out.texcoords.push(out.texcoords[original]);
-                            }
-                            if !out.colors.is_empty() {
-                                out.colors.push(out.colors[original]);
-                            }
-                            list.push((n, copy));
-                            copy
-                        }
-                    };
-                }
+        for corner in 0..3 {
+            let original = triangles[t][corner] as usize;
+            if facing[original] == NONE {
+                facing[original] = t as u32;
+                continue;
             }
+            // The original, then its copies in the order they were made.
+            let mut at = original;
+            loop {
+                let m = unit_normal(triangles[facing[at] as usize], &out.positions);
+                if m.dot(n) > SAME_FACING {
+                    break;
+                }
+                if next_copy[at] == NONE {
+                    let copy = out.positions.len() - base;
+                    let from = base + original;
+                    out.positions.push(out.positions[from]);
+                    if !out.normals.is_empty() {
+                        out.normals.push(Vec3::ZERO);
+                    }
+                    if !out.texcoords.is_empty() {
+                        out.texcoords.push(out.texcoords[from]);
+                    }
+                    if !out.colors.is_empty() {
+                        out.colors.push(out.colors[from]);
+                    }
+                    facing.push(t as u32);
+                    next_copy.push(NONE);
+                    next_copy[at] = copy as u32;
+                    at = copy;
+                    break;
+                }
+                at = next_copy[at] as usize;
+            }
+            triangles[t][corner] = at as u32;
         }
     }
 }
@@ -596,31 +663,38 @@ fn assemble_triangles(mode: Mode, v: &[u32]) -> Vec<[u32; 3]> {
 /// f64 in the frame it was gathered in.
 struct Compact {
     positions: Vec<DVec3>,
-    normals: Vec<Option<DVec3>>,
+    /// As in [`Gathered`]: zero where the file gave none usable; empty when it gave none.
+    normals: Vec<Vec3>,
     texcoords: Vec<[Vec2; 2]>,
     colors: Vec<Vec4>,
     triangles: Vec<[u32; 3]>,
     triangle_materials: Vec<u32>,
 }
 
+/// Drops bad triangles and renumbers the vertices in order of first use by the rest,
+/// dropping the unused: all in place, so that no array is held twice.
 fn compact(gathered: Gathered, report: &mut LoadReport) -> Compact {
     let Gathered {
-        positions,
-        normals,
+        mut positions,
+        mut normals,
         mut texcoords,
         mut colors,
-        triangles,
-        triangle_materials,
+        mut triangles,
+        mut triangle_materials,
     } = gathered;
     // Vertices after the last primitive with the attribute have the default too.
+    if !normals.is_empty() {
+        normals.resize(positions.len(), Vec3::ZERO);
+    }
     if !texcoords.is_empty() {
         texcoords.resize(positions.len(), [Vec2::ZERO; 2]);
     }
     if !colors.is_empty() {
         colors.resize(positions.len(), Vec4::ONE);
     }
-    let mut kept = Vec::with_capacity(triangles.len());
-    for (t, tri) in triangles.iter().enumerate() {
+    let mut kept = 0;
+    for t in 0..triangles.len() {
+        let tri = triangles[t];
         let [a, b, c] = tri.map(|i| positions[i as usize]);
         if !(a.is_finite() && b.is_finite() && c.is_finite()) {
             report.non_finite_triangles += 1;
@@ -638,60 +712,96 @@ fn compact(gathered: Gathered, report: &mut LoadReport) -> Compact {
             report.degenerate_triangles += 1;
             continue;
         }
-        kept.push(t);
+        triangles[kept] = tri;
+        triangle_materials[kept] = triangle_materials[t];
+        kept += 1;
     }
+    triangles.truncate(kept);
+    triangle_materials.truncate(kept);
+
+    // Each vertex's new index: used ones in order of first use, then the unused.
     let mut remap = vec![u32::MAX; positions.len()];
-    let mut used = Vec::new();
-    for &t in &kept {
-        for &i in &triangles[t] {
-            if remap[i as usize] == u32::MAX {
-                remap[i as usize] = used.len() as u32;
-                used.push(i);
+    let mut used = 0;
+    for i in triangles.iter_mut().flatten() {
+        let new = &mut remap[*i as usize];
+        if *new == u32::MAX {
+            *new = used;
+            used += 1;
+        }
+        *i = *new;
+    }
+    for (unused, new) in (used..).zip(remap.iter_mut().filter(|new| **new == u32::MAX)) {
+        *new = unused;
+    }
+    // Applied as a permutation, cycle by cycle: each swap puts one vertex in its place.
+    for i in 0..remap.len() {
+        while remap[i] as usize != i {
+            let j = remap[i] as usize;
+            positions.swap(i, j);
+            if !normals.is_empty() {
+                normals.swap(i, j);
             }
+            if !texcoords.is_empty() {
+                texcoords.swap(i, j);
+            }
+            if !colors.is_empty() {
+                colors.swap(i, j);
+            }
+            remap.swap(i, j);
         }
     }
+    let used = used as usize;
+    positions.truncate(used);
+    normals.truncate(used);
+    texcoords.truncate(used);
+    colors.truncate(used);
+    // These go into the scene as they are.
+    texcoords.shrink_to_fit();
+    colors.shrink_to_fit();
+    triangles.shrink_to_fit();
+    triangle_materials.shrink_to_fit();
     Compact {
-        positions: used.iter().map(|&i| positions[i as usize]).collect(),
-        normals: used.iter().map(|&i| normals[i as usize]).collect(),
-        texcoords: kept_values(&texcoords, &used),
-        colors: kept_values(&colors, &used),
-        triangles: kept
-            .iter()
-            .map(|&t| triangles[t].map(|i| remap[i as usize]))
-            .collect(),
-        triangle_materials: kept.iter().map(|&t| triangle_materials[t]).collect(),
+        positions,
+        normals,
+        texcoords,
+        colors,
+        triangles,
+        triangle_materials,
     }
 }
 
 /// A compacted mesh's positions relative to `offset` in f32, and a unit normal for every
 /// vertex: the file's, or the area-weighted geometric normal where it gave none usable.
-fn to_f32(mesh: &Compact, offset: DVec3, report: &mut LoadReport) -> (Vec<Vec3>, Vec<Vec3>) {
-    let positions: Vec<Vec3> = mesh
-        .positions
-        .iter()
-        .map(|&p| (p - offset).as_vec3())
+/// Each f64 array is dropped as its f32 replacement is made.
+fn to_f32(
+    positions: Vec<DVec3>,
+    normals: Vec<Vec3>,
+    triangles: &[[u32; 3]],
+    offset: DVec3,
+    report: &mut LoadReport,
+) -> (Vec<Vec3>, Vec<Vec3>) {
+    let positions: Vec<Vec3> = positions
+        .into_iter()
+        .map(|p| (p - offset).as_vec3())
         .collect();
-    let mut geometric = vec![Vec3::ZERO; positions.len()];
-    for tri in &mesh.triangles {
+    let mut shading = vec![Vec3::ZERO; positions.len()];
+    for tri in triangles {
         let [a, b, c] = tri.map(|i| positions[i as usize]);
         let weighted = (b - a).cross(c - a);
         for &i in tri {
-            geometric[i as usize] += weighted;
+            shading[i as usize] += weighted;
         }
     }
-    let normals = mesh
-        .normals
-        .iter()
-        .zip(&geometric)
-        .map(|(n, g)| match n {
-            Some(n) => n.as_vec3(),
-            None => {
+    for (i, n) in shading.iter_mut().enumerate() {
+        match normals.get(i) {
+            Some(&file) if file != Vec3::ZERO => *n = file,
+            _ => {
                 report.replaced_normals += 1;
-                g.normalize_or(Vec3::Y)
+                *n = n.normalize_or(Vec3::Y);
             }
-        })
-        .collect();
-    (positions, normals)
+        }
+    }
+    (positions, shading)
 }
 
 /// A mesh that several nodes place, gathered once in its own frame, with the world
@@ -737,12 +847,26 @@ fn finish(
     } else {
         DVec3::ZERO
     };
-    let (positions, normals) = to_f32(&world, origin, &mut report);
+    let Compact {
+        positions,
+        normals,
+        texcoords,
+        colors,
+        triangles,
+        triangle_materials,
+    } = world;
+    let (positions, normals) = to_f32(positions, normals, &triangles, origin, &mut report);
     let to_frame = DMat4::from_translation(-origin);
     let instanced: Vec<InstancedMesh> = placed
         .into_iter()
         .map(|(name, mesh, worlds)| {
-            let (positions, normals) = to_f32(&mesh, DVec3::ZERO, &mut report);
+            let (positions, normals) = to_f32(
+                mesh.positions,
+                mesh.normals,
+                &mesh.triangles,
+                DVec3::ZERO,
+                &mut report,
+            );
             InstancedMesh {
                 name,
                 positions,
@@ -789,10 +913,10 @@ fn finish(
         origin,
         positions,
         normals,
-        triangles: world.triangles,
-        texcoords: world.texcoords,
-        colors: world.colors,
-        triangle_materials: world.triangle_materials,
+        triangles,
+        texcoords,
+        colors,
+        triangle_materials,
         materials,
         instanced,
         textures: Vec::new(),
@@ -802,14 +926,6 @@ fn finish(
         bounds,
         report,
     }
-}
-
-/// The values of the kept vertices, in their new order (empty stays empty).
-fn kept_values<T: Copy>(values: &[T], used: &[u32]) -> Vec<T> {
-    if values.is_empty() {
-        return Vec::new();
-    }
-    used.iter().map(|&i| values[i as usize]).collect()
 }
 
 #[cfg(test)]
