@@ -8,6 +8,13 @@
 //! their buffers before they are read, so a malformed file is an error naming the file,
 //! never a panic or an out-of-bounds read. A file that requires an extension detp does not
 //! read is refused, naming it.
+//!
+//! Memory: the loader holds each array in one form at a time. A GLB's binary chunk is the
+//! file's own bytes (never a copy), dropped once every attribute is read; normals are kept
+//! as the f32 the scene stores; compaction works in place; the f64 positions are dropped
+//! as their f32 form is made. The peak, while the largest primitive is read, is the file,
+//! the f64 world positions (24 B a vertex) and that primitive's attributes as read
+//! (tests/load_memory.rs bounds it).
 
 use super::accessor::{Attribute, Reader, Views};
 use super::buffers::load_buffers;
@@ -491,18 +498,21 @@ fn gather_primitive(
     }
 
     let base = out.positions.len();
-    out.positions.reserve(vertex_count);
+    reserve_for(&mut out.positions, base + vertex_count);
     // Once any primitive has the attribute, every vertex gets a value.
     let with_normals = local_normals.is_some() || !out.normals.is_empty();
     let with_texcoords = uv.iter().any(Option::is_some) || !out.texcoords.is_empty();
     let with_colors = color.is_some() || !out.colors.is_empty();
     if with_normals {
+        reserve_for(&mut out.normals, base + vertex_count);
         out.normals.resize(base, Vec3::ZERO);
     }
     if with_texcoords {
+        reserve_for(&mut out.texcoords, base + vertex_count);
         out.texcoords.resize(base, [Vec2::ZERO; 2]);
     }
     if with_colors {
+        reserve_for(&mut out.colors, base + vertex_count);
         out.colors.resize(base, Vec4::ONE);
     }
     let normal_matrix = DMat3::from_mat4(*world).inverse().transpose();
@@ -568,6 +578,9 @@ fn gather_primitive(
         split_creases(&mut triangles, base, out);
     }
     let base = base as u32;
+    let total = out.triangles.len() + triangles.len();
+    reserve_for(&mut out.triangles, total);
+    reserve_for(&mut out.triangle_materials, total);
     out.triangles
         .extend(triangles.iter().map(|tri| tri.map(|i| base + i)));
     out.triangle_materials
@@ -585,18 +598,29 @@ const SAME_FACING: f64 = 0.999_847_7;
 /// `triangles` index the primitive's vertices, which start at `base` in `out`.
 fn split_creases(triangles: &mut [[u32; 3]], base: usize, out: &mut Gathered) {
     const NONE: u32 = u32::MAX;
-    let unit_normal = |tri: [u32; 3], positions: &[DVec3]| {
-        let [a, b, c] = tri.map(|i| positions[base + i as usize]);
-        (b - a).cross(c - a).normalize_or_zero()
-    };
-    // Per vertex of the primitive, copies included: the triangle whose facing it takes
-    // (its normal is recomputed when compared: a copy has its original's position, so it
-    // is the same), and the vertex's next copy; NONE for none.
     let vertex_count = out.positions.len() - base;
+    // The original of each copy, in the order they are made: copy k is vertex
+    // `vertex_count + k`. Copies are appended once all are known, so that the arrays grow
+    // once.
+    let mut originals: Vec<u32> = Vec::new();
+    // Per vertex, copies included: the triangle whose facing it takes (its normal is
+    // recomputed when compared: a copy has its original's position, so it is the same),
+    // and the vertex's next copy; NONE for none.
     let mut facing = vec![NONE; vertex_count];
     let mut next_copy = vec![NONE; vertex_count];
+    let positions = &out.positions[base..];
+    let unit_normal = |tri: [u32; 3], originals: &[u32]| {
+        let [a, b, c] = tri.map(|i| {
+            let i = i as usize;
+            let original = i
+                .checked_sub(vertex_count)
+                .map_or(i, |k| originals[k] as usize);
+            positions[original]
+        });
+        (b - a).cross(c - a).normalize_or_zero()
+    };
     for t in 0..triangles.len() {
-        let n = unit_normal(triangles[t], &out.positions);
+        let n = unit_normal(triangles[t], &originals);
         if n == DVec3::ZERO {
             continue; // degenerate or non-finite: `finish` drops it
         }
@@ -609,23 +633,13 @@ fn split_creases(triangles: &mut [[u32; 3]], base: usize, out: &mut Gathered) {
             // The original, then its copies in the order they were made.
             let mut at = original;
             loop {
-                let m = unit_normal(triangles[facing[at] as usize], &out.positions);
+                let m = unit_normal(triangles[facing[at] as usize], &originals);
                 if m.dot(n) > SAME_FACING {
                     break;
                 }
                 if next_copy[at] == NONE {
-                    let copy = out.positions.len() - base;
-                    let from = base + original;
-                    out.positions.push(out.positions[from]);
-                    if !out.normals.is_empty() {
-                        out.normals.push(Vec3::ZERO);
-                    }
-                    if !out.texcoords.is_empty() {
-                        out.texcoords.push(out.texcoords[from]);
-                    }
-                    if !out.colors.is_empty() {
-                        out.colors.push(out.colors[from]);
-                    }
+                    let copy = vertex_count + originals.len();
+                    originals.push(original as u32);
                     facing.push(t as u32);
                     next_copy.push(NONE);
                     next_copy[at] = copy as u32;
@@ -636,6 +650,37 @@ fn split_creases(triangles: &mut [[u32; 3]], base: usize, out: &mut Gathered) {
             }
             triangles[t][corner] = at as u32;
         }
+    }
+    drop((facing, next_copy));
+    let total = out.positions.len() + originals.len();
+    reserve_for(&mut out.positions, total);
+    for &v in &originals {
+        out.positions.push(out.positions[base + v as usize]);
+    }
+    if !out.normals.is_empty() {
+        reserve_for(&mut out.normals, total);
+        out.normals.resize(out.positions.len(), Vec3::ZERO);
+    }
+    if !out.texcoords.is_empty() {
+        reserve_for(&mut out.texcoords, total);
+        for &v in &originals {
+            out.texcoords.push(out.texcoords[base + v as usize]);
+        }
+    }
+    if !out.colors.is_empty() {
+        reserve_for(&mut out.colors, total);
+        for &v in &originals {
+            out.colors.push(out.colors[base + v as usize]);
+        }
+    }
+}
+
+/// Room for `total` values, growing by at least an eighth rather than Vec's doubling:
+/// these arrays are the loader's largest, and their spare room counts at its peak.
+fn reserve_for<T>(values: &mut Vec<T>, total: usize) {
+    if values.capacity() < total {
+        let len = values.len();
+        values.reserve_exact((total - len).max(len / 8));
     }
 }
 
