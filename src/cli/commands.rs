@@ -41,6 +41,10 @@ impl BuiltBvh {
     pub fn record(&self, stats: &mut serde_json::Map<String, serde_json::Value>) {
         stats.insert("bvh_quality".into(), json!(quality_name(self.quality)));
         stats.insert("bvh_triangles".into(), json!(self.bvh.triangle_count()));
+        stats.insert(
+            "bvh_embree_bytes".into(),
+            json!(self.bvh.device().memory_bytes()),
+        );
     }
 }
 
@@ -309,10 +313,14 @@ pub fn trace(
     write_ray_file(out, &header, &rays).map_err(|e| Failure::Input(e.to_string()))?;
     let emitted = stats.emitted_power;
     println!(
-        "built the triangle BVH ({} quality, {} triangles) in {:.3} s",
+        "built the triangle BVH ({} quality, {} triangles) in {:.3} s; Embree holds {:.1} MB \
+         ({:.0} B a triangle), {:.1} MB at its peak",
         quality_name(built.quality),
         bvh.triangle_count(),
-        built.seconds
+        built.seconds,
+        bvh.device().memory_bytes() as f64 / 1e6,
+        bvh.device().memory_bytes() as f64 / bvh.triangle_count().max(1) as f64,
+        bvh.device().memory_peak_bytes() as f64 / 1e6,
     );
     println!(
         "traced {} photons in {:.3} s ({:.0} photons/s): {} segments, {} Embree rays; \

@@ -51,8 +51,8 @@ use crate::detp::points::{Points, Radius};
 use crate::detp::{disc_index, select, BuiltMethod, IndexReport, Method, MethodSettings};
 use crate::embree::{DiscScene, TriangleScene};
 use crate::photon::{
-    read_ray_file, trace_subset, PhotonSubset, RaySet, TraceSettings, TraceStats, Tracer,
-    BYTES_PER_SEGMENT,
+    read_ray_file, trace_subset, trace_subset_into, PhotonSubset, RaySet, TraceSettings,
+    TraceStats, Tracer, BYTES_PER_SEGMENT,
 };
 use crate::scene::Scene;
 use direct::{direct_irradiance, DirectLight, DirectSamples};
@@ -714,24 +714,23 @@ fn photon_map(
     });
     let advance = |n: u64| progress(Progress::Advance(n));
     let mut all = RaySet::default();
+    let mut batch = RaySet::default();
     for b in 0..options.batches {
         let rays = match &plan.file_rays {
-            Some((_, parts)) => parts[b].clone(),
+            Some((_, parts)) => &parts[b],
             None => {
-                let (rays, t) = trace_subset(
+                traced.add(&trace_subset_into(
                     &plan.tracer,
                     &plan.settings,
                     batches::subset(b, options.batches),
                     plan.depth_from,
                     &advance,
-                );
-                traced.add(&t);
-                rays
+                    &mut batch,
+                ));
+                &batch
             }
         };
-        for s in rays.iter() {
-            all.push(&s);
-        }
+        all.append(rays);
     }
     progress(Progress::End);
     plan.phases.lap("trace_seconds");
@@ -890,33 +889,39 @@ fn trace_batches(
             )
         };
         plan.phases.lap("index_build_seconds");
+        // One store for every batch: its pages are the system's to provide once, not once
+        // a batch.
+        let mut batch = RaySet::default();
         for &b in &mine {
-            let (rays, t) = match &plan.file_rays {
+            let rays = match &plan.file_rays {
                 Some((_, parts)) => {
                     advance(plan.photons.div_ceil(batches as u64));
-                    (parts[b].clone(), TraceStats::default())
+                    &parts[b]
                 }
-                None => trace_subset(
-                    &plan.tracer,
-                    &plan.settings,
-                    batches::subset(b, batches),
-                    plan.depth_from,
-                    &advance,
-                ),
+                None => {
+                    traced.add(&trace_subset_into(
+                        &plan.tracer,
+                        &plan.settings,
+                        batches::subset(b, batches),
+                        plan.depth_from,
+                        &advance,
+                        &mut batch,
+                    ));
+                    &batch
+                }
             };
-            traced.add(&t);
             counts.stored_segments += rays.len() as u64;
             let power = match &built {
                 Some(built) => {
-                    let (c, r) = built.query(&rays, false);
+                    let (c, r) = built.query(rays, false);
                     counts.tests += c.tests;
                     counts.crossings += c.crossings;
                     index_report = Some((b, index_json(Some(r))));
                     c.power
                 }
                 None => {
-                    let (power, counted) = LandingTree::build(&rays).power_within(
-                        &rays,
+                    let (power, counted) = LandingTree::build(rays).power_within(
+                        rays,
                         &points.positions,
                         &points.normals,
                         plan.radius,
