@@ -1,6 +1,6 @@
-//! The Embree triangle BVH of a scene model: its world-space triangles, and the alpha
-//! filter through which rays pass where a material is cut out (MASK) or partly covers
-//! (BLEND).
+//! The Embree triangle BVH of a scene model: its world-space triangles, the alpha filter
+//! through which rays pass where a material is cut out (MASK) or partly covers (BLEND), and
+//! the choice of build quality from the work a run will do ([`choose_quality`]).
 //!
 //! The filter holds its own copy of what coverage needs for the cut-out triangles only
 //! (their texture coordinates, vertex-colour alpha, materials and textures), so opaque

@@ -1,4 +1,12 @@
 //! Photon paths through the Embree triangle scene, recorded as segments.
+//!
+//! Each photon's path depends only on (seed, photon index): workers take chunks of
+//! [`TRACE_CHUNK`] photons in index order, trace each chunk into a recycled buffer and
+//! append the chunks to one store in chunk order, so the segments — and the ray file
+//! written from them — are the same bytes at any thread count and whatever the BVH's build
+//! quality (`tests/tracer_identity.rs` checks both against the plain one-photon-at-a-time
+//! loop). Where a photon's time goes is measured by `detp bench trace` and recorded in
+//! docs/benchmarks.md. Reads the scene and the BVH; estimates nothing.
 
 use super::emit::cosine_hemisphere;
 use super::rays::MAX_DEPTH;
