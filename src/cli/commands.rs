@@ -41,10 +41,6 @@ impl BuiltBvh {
     pub fn record(&self, stats: &mut serde_json::Map<String, serde_json::Value>) {
         stats.insert("bvh_quality".into(), json!(quality_name(self.quality)));
         stats.insert("bvh_triangles".into(), json!(self.bvh.triangle_count()));
-        stats.insert(
-            "bvh_embree_bytes".into(),
-            json!(self.bvh.device().memory_bytes()),
-        );
     }
 }
 

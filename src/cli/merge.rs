@@ -39,11 +39,19 @@ fn without(argv: &[String], names: &[&str]) -> Vec<String> {
 }
 
 /// The job's command line as a shard records it: without what is the shard's own
-/// (`--shard`, `--partial`, `--stats`) or changes no result (`--threads`, `--max-memory`).
+/// (`--shard`, `--partial`, `--stats`) or changes no result (`--threads`, `--max-memory`,
+/// `--bvh-quality`).
 pub fn job_command(argv: &[String]) -> Vec<String> {
     without(
         argv,
-        &["shard", "partial", "stats", "threads", "max-memory"],
+        &[
+            "shard",
+            "partial",
+            "stats",
+            "threads",
+            "max-memory",
+            "bvh-quality",
+        ],
     )
 }
 
@@ -236,6 +244,7 @@ mod tests {
             "a.csv",
             "--stats",
             "x.json",
+            "--bvh-quality=high",
             "--photons",
             "1e5",
         ]
