@@ -195,133 +195,86 @@ impl<'a> Tracer<'a> {
         keep_from: u8,
         sink: &mut impl FnMut(Segment),
     ) -> TraceStats {
-        let mut path = self.start_path(index, settings);
-        while path.alive {
-            self.advance(&mut path, settings, keep_from, sink);
-        }
-        path.stats
-    }
-
-    /// Photon `index` leaving its emitter, before its first segment.
-    fn start_path(&self, index: u64, settings: &TraceSettings) -> Path {
+        let mut stats = TraceStats {
+            photons: 1,
+            ..TraceStats::default()
+        };
         let mut rng = PhotonRng::for_photon(settings.seed, index);
-        let emission = self
+        let Some(emission) = self
             .emitters
-            .emit(self.scene, index, settings.photons, &mut rng);
-        let mut path = Path {
-            index,
-            rng,
-            origin: Vec3::ZERO,
-            direction: Vec3::ZERO,
-            power: Vec3::ZERO,
-            depth: 0,
-            alive: emission.is_some(),
-            stats: TraceStats {
-                photons: 1,
-                ..TraceStats::default()
-            },
-        };
-        if let Some(e) = emission {
-            path.stats.emitted_power = e.power.as_dvec3();
-            (path.origin, path.direction, path.power) = (e.origin, e.direction, e.power);
-        }
-        path
-    }
-
-    /// Follows `path` along one segment: to its landing (or out of the scene), hands the
-    /// segment to `sink` if it is kept, and bounces or ends the path there.
-    #[inline]
-    fn advance(
-        &self,
-        path: &mut Path,
-        settings: &TraceSettings,
-        keep_from: u8,
-        sink: &mut impl FnMut(Segment),
-    ) {
-        let (origin, direction, power, depth) =
-            (path.origin, path.direction, path.power, path.depth);
-        let max_depth = settings.max_bounces.min(MAX_DEPTH);
-        let stats = &mut path.stats;
-        stats.rays_cast += 1;
-        // The photon's own bits for surfaces that cover partly (alpha BLEND).
-        let tag = (path.index as u32 ^ settings.seed as u32)
-            ^ (u32::from(depth) << 26)
-            ^ ((path.index >> 32) as u32).rotate_left(13);
-        let kept = depth >= keep_from;
-        path.alive = false;
-        let Some(hit) = self
-            .bvh
-            .intersect_tagged(origin, direction, 0.0, f32::INFINITY, tag)
+            .emit(self.scene, index, settings.photons, &mut rng)
         else {
-            let t_exit = self.bound_exit(origin, direction);
-            if t_exit > 0.0 {
-                stats.segments += 1;
-                if kept {
-                    sink(Segment {
-                        origin,
-                        direction,
-                        t_hit: t_exit,
-                        t_end: t_exit,
-                        power,
-                        depth,
-                        landed: false,
-                    });
-                }
-            }
-            return;
+            return stats;
         };
-        let point = origin + hit.t * direction;
-        let normal = hit.normal.normalize();
-        let facing = if normal.dot(direction) < 0.0 {
-            normal
-        } else {
-            -normal
-        };
-
-        stats.segments += 1;
-        if kept {
+        stats.emitted_power = emission.power.as_dvec3();
+        let (mut origin, mut direction, mut power) =
+            (emission.origin, emission.direction, emission.power);
+        let max_depth = settings.max_bounces.min(MAX_DEPTH);
+        for depth in 0..=max_depth {
             stats.rays_cast += 1;
-            sink(Segment {
-                origin,
-                direction,
-                t_hit: hit.t,
-                t_end: self.segment_end(origin, direction, point, facing, hit.t, tag),
-                power,
-                depth,
-                landed: true,
-            });
-        }
+            // The photon's own bits for surfaces that cover partly (alpha BLEND).
+            let tag = (index as u32 ^ settings.seed as u32)
+                ^ (u32::from(depth) << 26)
+                ^ ((index >> 32) as u32).rotate_left(13);
+            let kept = depth >= keep_from;
+            let Some(hit) = self
+                .bvh
+                .intersect_tagged(origin, direction, 0.0, f32::INFINITY, tag)
+            else {
+                let t_exit = self.bound_exit(origin, direction);
+                if t_exit > 0.0 {
+                    stats.segments += 1;
+                    if kept {
+                        sink(Segment {
+                            origin,
+                            direction,
+                            t_hit: t_exit,
+                            t_end: t_exit,
+                            power,
+                            depth,
+                            landed: false,
+                        });
+                    }
+                }
+                return stats;
+            };
+            let point = origin + hit.t * direction;
+            let normal = hit.normal.normalize();
+            let facing = if normal.dot(direction) < 0.0 {
+                normal
+            } else {
+                -normal
+            };
 
-        let albedo = self.albedo.at(self.scene, hit.triangle, hit.u, hit.v);
-        if depth == max_depth {
-            stats.truncated_power = (power * albedo).as_dvec3();
-            return;
+            stats.segments += 1;
+            if kept {
+                stats.rays_cast += 1;
+                sink(Segment {
+                    origin,
+                    direction,
+                    t_hit: hit.t,
+                    t_end: self.segment_end(origin, direction, point, facing, hit.t, tag),
+                    power,
+                    depth,
+                    landed: true,
+                });
+            }
+
+            let albedo = self.albedo.at(self.scene, hit.triangle, hit.u, hit.v);
+            if depth == max_depth {
+                stats.truncated_power = (power * albedo).as_dvec3();
+                return stats;
+            }
+            let survival = albedo.max_element().min(1.0);
+            if survival <= 0.0 || rng.uniform() >= survival {
+                return stats;
+            }
+            power *= albedo / survival;
+            direction = cosine_hemisphere(facing, &mut rng);
+            origin = offset_off_surface(point, facing, self.extent);
         }
-        let survival = albedo.max_element().min(1.0);
-        if survival <= 0.0 || path.rng.uniform() >= survival {
-            return;
-        }
-        path.power = power * (albedo / survival);
-        path.direction = cosine_hemisphere(facing, &mut path.rng);
-        path.origin = offset_off_surface(point, facing, self.extent);
-        path.depth = depth + 1;
-        path.alive = true;
+        stats
     }
-}
-
-/// A photon's path in progress: where its next segment starts and what it carries.
-struct Path {
-    index: u64,
-    rng: PhotonRng,
-    origin: Vec3,
-    direction: Vec3,
-    power: Vec3,
-    /// Bounces so far: the depth of the next segment.
-    depth: u8,
-    /// Whether the path goes on (false once it has left the scene, been absorbed, or run
-    /// out of bounces).
-    alive: bool,
-    stats: TraceStats,
 }
 
 /// Which photons of a run to trace: indices `first`, `first + step`, … below the run's
