@@ -270,3 +270,104 @@ fn points_of_the_plain_loop_are_where_photons_land() {
         assert!(p.abs().cmple(half).all(), "landing {p} outside the box");
     }
 }
+
+#[test]
+fn photons_answered_from_recorded_hits_are_the_traced_photons() {
+    // `detp bench trace` times the tracer's own work by handing back the BVH's recorded
+    // answers: that must be the very same photons, asking the very same queries.
+    let dir = tempfile::tempdir().unwrap();
+    let path = common::write(dir.path(), "room.gltf", &room::room_scene());
+    let scene = common::load_scene(&path);
+    let bvh = built(&scene, BuildQuality::Medium);
+    let tracer = Tracer::new(&scene, &bvh);
+    let settings = TraceSettings {
+        photons: 3_000,
+        seed: 8,
+        max_bounces: 100,
+    };
+    for keep_from in [0u8, 1] {
+        let mut traced = RaySet::default();
+        let mut answered = RaySet::default();
+        let mut queries = 0u64;
+        for index in 0..settings.photons {
+            let mut asked = Vec::new();
+            let stats = tracer.trace_photon(index, &settings, keep_from, &mut |s| traced.push(&s));
+            tracer.trace_photon_answered(
+                index,
+                &settings,
+                keep_from,
+                &mut |_| {},
+                &mut |o, d, tag| {
+                    let hit = bvh.intersect_tagged(o, d, 0.0, f32::INFINITY, tag);
+                    asked.push(((o, d, tag), hit));
+                    hit
+                },
+            );
+            assert_eq!(asked.len() as u64, stats.rays_cast);
+            queries += stats.rays_cast;
+            let mut replies = asked.into_iter();
+            tracer.trace_photon_answered(
+                index,
+                &settings,
+                keep_from,
+                &mut |s| answered.push(&s),
+                &mut |o, d, tag| {
+                    let (query, hit) = replies.next().expect("no more queries than recorded");
+                    assert_eq!(query, (o, d, tag), "photon {index} asked another query");
+                    hit
+                },
+            );
+            assert!(
+                replies.next().is_none(),
+                "photon {index} asked fewer queries"
+            );
+        }
+        assert!(queries > 2 * settings.photons);
+        assert!(bits(&answered) == bits(&traced), "keep_from {keep_from}");
+    }
+}
+
+#[test]
+fn a_photon_that_hits_nothing_leaves_once_at_the_bound() {
+    // Every query answered "no hit": one segment a photon, from the light to where it
+    // leaves the sphere of twice the scene's circumscribed radius, with the light's power.
+    let scene = common::load_scene(&common::cornell_path());
+    let bvh = built(&scene, BuildQuality::Medium);
+    let tracer = Tracer::new(&scene, &bvh);
+    let settings = TraceSettings {
+        photons: 500,
+        seed: 3,
+        max_bounces: 100,
+    };
+    let centre = scene.bounds.centre();
+    let bound = 2.0 * scene.bounding_radius();
+    for index in 0..settings.photons {
+        let mut rng = PhotonRng::for_photon(settings.seed, index);
+        let emitted = tracer
+            .emitters()
+            .emit(&scene, index, settings.photons, &mut rng)
+            .unwrap();
+        let mut segments = Vec::new();
+        let stats = tracer.trace_photon_answered(
+            index,
+            &settings,
+            0,
+            &mut |s| segments.push(s),
+            &mut |_, _, _| None,
+        );
+        assert_eq!(stats.rays_cast, 1);
+        let [s] = segments[..] else {
+            panic!("photon {index}: {} segments", segments.len());
+        };
+        assert_eq!(
+            (s.origin, s.direction, s.power),
+            (emitted.origin, emitted.direction, emitted.power)
+        );
+        assert!(!s.landed && s.depth == 0 && s.t_hit == s.t_end);
+        let leaves = s.origin + s.t_end * s.direction;
+        assert!(
+            ((leaves - centre).length() - bound).abs() < 1e-5 * bound,
+            "photon {index} leaves at {leaves}, off the bound"
+        );
+    }
+}

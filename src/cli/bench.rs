@@ -8,13 +8,13 @@ use detp::detp::clip::DiscSupport;
 use detp::detp::points::{self, Points, Radius};
 use detp::detp::scan::{scan, SegmentSlices};
 use detp::detp::{estimate_timed, IndexReport, Method, MethodSettings};
-use detp::embree::{Device, TriangleScene};
+use detp::embree::{Device, Hit, TriangleScene};
 use detp::estimate::direct::{direct_irradiance, DirectSamples};
 use detp::generate::tree;
 use detp::geom::Disc;
 use detp::photon::{
-    trace_photons, trace_subset_into, PhotonRng, PhotonSubset, RaySet, TraceSettings, Tracer,
-    TRACE_CHUNK,
+    trace_photons, trace_subset, trace_subset_into, PhotonRng, PhotonSubset, RaySet, TraceSettings,
+    Tracer, TRACE_CHUNK,
 };
 use detp::scene::Scene;
 use detp::scene::NO_LIGHT_ADVICE;
@@ -43,19 +43,56 @@ fn random_rays(scene: &Scene, count: usize) -> Vec<(Vec3, Vec3, f32)> {
         .collect()
 }
 
-/// The closest-hit queries a trace makes, replayed: each segment's first-hit ray, and for
-/// landed segments the continuation past the landing point (the second-hit query).
-fn replayed_rays(rays: &RaySet, skip: f32) -> Vec<(Vec3, Vec3, f32)> {
-    let mut out = Vec::with_capacity(2 * rays.len());
-    for s in rays.iter() {
-        out.push((s.origin, s.direction, 0.0));
-        if s.landed {
-            out.push((s.origin, s.direction, s.t_hit + skip));
-        }
-    }
-    out
+/// The closest-hit queries photons 0..n make — origin, direction and the ray's tag, as the
+/// tracer asks them — and the BVH's answers, chunk by chunk in the tracer's chunks.
+struct RecordedQueries {
+    queries: Vec<Vec<(Vec3, Vec3, u32)>>,
+    answers: Vec<Vec<Option<Hit>>>,
 }
 
+impl RecordedQueries {
+    fn record(
+        tracer: &Tracer,
+        bvh: &TriangleScene,
+        settings: &TraceSettings,
+        keep_from: u8,
+    ) -> Self {
+        let (queries, answers) = (0..settings.photons.div_ceil(TRACE_CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let mut queries = Vec::new();
+                let mut answers = Vec::new();
+                for index in chunk_photons(c, settings.photons) {
+                    tracer.trace_photon_answered(
+                        index,
+                        settings,
+                        keep_from,
+                        &mut |_| {},
+                        &mut |origin, direction, tag| {
+                            let hit =
+                                bvh.intersect_tagged(origin, direction, 0.0, f32::INFINITY, tag);
+                            queries.push((origin, direction, tag));
+                            answers.push(hit);
+                            hit
+                        },
+                    );
+                }
+                (queries, answers)
+            })
+            .unzip();
+        RecordedQueries { queries, answers }
+    }
+
+    fn len(&self) -> usize {
+        self.queries.iter().map(Vec::len).sum()
+    }
+}
+
+fn chunk_photons(chunk: u64, photons: u64) -> std::ops::Range<u64> {
+    chunk * TRACE_CHUNK..((chunk + 1) * TRACE_CHUNK).min(photons)
+}
+
+/// Closest hits a second of `rays` (origin, direction, t_near), on the current pool.
 fn raw_embree_rate(bvh: &TriangleScene, rays: &[(Vec3, Vec3, f32)]) -> f64 {
     let start = Instant::now();
     let hits: usize = rays
@@ -75,15 +112,38 @@ fn raw_embree_rate(bvh: &TriangleScene, rays: &[(Vec3, Vec3, f32)]) -> f64 {
     rays.len() as f64 / seconds
 }
 
+/// Seconds to ask Embree the tracer's very queries again, chunk by chunk on the current
+/// pool, each hit read back as the tracer reads it.
+fn replay_seconds(bvh: &TriangleScene, recorded: &RecordedQueries) -> f64 {
+    let start = Instant::now();
+    let hits: usize = recorded
+        .queries
+        .par_iter()
+        .map(|chunk| {
+            chunk
+                .iter()
+                .filter(|&&(origin, direction, tag)| {
+                    std::hint::black_box(bvh.intersect_tagged(
+                        origin,
+                        direction,
+                        0.0,
+                        f32::INFINITY,
+                        tag,
+                    ))
+                    .is_some()
+                })
+                .count()
+        })
+        .sum();
+    std::hint::black_box(hits);
+    start.elapsed().as_secs_f64()
+}
+
 /// `work` of photons 0..`photons` summed, in the tracer's chunks on the current pool.
 fn per_photon_chunks(photons: u64, work: impl Fn(u64) -> u64 + Sync) -> u64 {
     (0..photons.div_ceil(TRACE_CHUNK))
         .into_par_iter()
-        .map(|c| {
-            (c * TRACE_CHUNK..((c + 1) * TRACE_CHUNK).min(photons))
-                .map(&work)
-                .sum::<u64>()
-        })
+        .map(|c| chunk_photons(c, photons).map(&work).sum::<u64>())
         .sum()
 }
 
@@ -101,13 +161,49 @@ fn emission_seconds(tracer: &Tracer, settings: &TraceSettings) -> f64 {
     start.elapsed().as_secs_f64()
 }
 
+/// Seconds to trace every photon with each query answered from `recorded` instead of
+/// Embree, handing the segments to a sink that keeps none: the tracer's own arithmetic
+/// (emission and bounces), the same instructions on the same values, without a query.
+fn answered_trace_seconds(
+    tracer: &Tracer,
+    settings: &TraceSettings,
+    keep_from: u8,
+    recorded: &RecordedQueries,
+) -> f64 {
+    let start = Instant::now();
+    let landed: u64 = recorded
+        .answers
+        .par_iter()
+        .enumerate()
+        .map(|(c, answers)| {
+            let mut answers = answers.iter();
+            let mut landed = 0u64;
+            for index in chunk_photons(c as u64, settings.photons) {
+                tracer.trace_photon_answered(
+                    index,
+                    settings,
+                    keep_from,
+                    &mut |s| landed += u64::from(std::hint::black_box(s).landed),
+                    &mut |_, _, _| {
+                        // The same seed asks the same queries in the same order.
+                        *answers.next().expect("one recorded answer per query")
+                    },
+                );
+            }
+            landed
+        })
+        .sum();
+    std::hint::black_box(landed);
+    start.elapsed().as_secs_f64()
+}
+
 /// Seconds to trace every photon handing its segments to a sink that keeps none: the
 /// tracer without segment storage.
-fn unstored_trace_seconds(tracer: &Tracer, settings: &TraceSettings) -> f64 {
+fn unstored_trace_seconds(tracer: &Tracer, settings: &TraceSettings, keep_from: u8) -> f64 {
     let start = Instant::now();
     let segments = per_photon_chunks(settings.photons, |index| {
         let mut landed = 0u64;
-        tracer.trace_photon(index, settings, 0, &mut |s| {
+        tracer.trace_photon(index, settings, keep_from, &mut |s| {
             landed += u64::from(std::hint::black_box(s).landed)
         });
         landed
@@ -116,22 +212,39 @@ fn unstored_trace_seconds(tracer: &Tracer, settings: &TraceSettings) -> f64 {
     start.elapsed().as_secs_f64()
 }
 
-/// One thread count's medians: seconds per run of each part.
+/// Which segments a run keeps: every one (`detp trace`'s ray files, the paper's methods)
+/// or those that have bounced at least once (irradiance and render, whose direct light is
+/// computed by shadow rays: the default).
+const KEPT_FROM: [(u8, &str); 2] = [(0, "all"), (1, "bounced (default)")];
+
+/// One mode's and thread count's medians: seconds per run of each part.
 struct TraceTimes {
+    keep_from: u8,
     threads: usize,
     random_rate: f64,
-    replayed_rate: f64,
-    tracer_rate: f64,
-    photon_rate: f64,
-    segment_rate: f64,
-    /// Seconds per run: the replayed queries, emission alone, tracing without storing,
-    /// the whole tracer (into a store whose memory it reuses, as batch after batch does),
-    /// and the whole tracer into fresh memory (the first batch of a process).
+    queries: f64,
+    stored: f64,
+    /// Seconds per run: the replayed queries, emission alone, the tracer with Embree's
+    /// answers read back (its own arithmetic), tracing without storing, the whole tracer
+    /// (into a store whose memory it reuses, as batch after batch does), and the whole
+    /// tracer into fresh memory (the first batch of a process).
     replay: f64,
     emission: f64,
+    answered: f64,
     unstored: f64,
     full: f64,
     fresh: f64,
+}
+
+impl TraceTimes {
+    fn ratio(&self) -> f64 {
+        self.replay / self.full
+    }
+
+    /// The tracer's own work: emission, bounce arithmetic and storing segments.
+    fn own(&self) -> f64 {
+        self.answered + self.full - self.unstored
+    }
 }
 
 pub fn trace(
@@ -157,102 +270,121 @@ pub fn trace(
         seed: 1,
         max_bounces: 100,
     };
-    let (traced, traced_stats) = trace_photons(&tracer, &settings, &|_| {});
-    let replay = replayed_rays(&traced, scene.extent() / 32768.0);
+    let (_, traced) = trace_photons(&tracer, &settings, &|_| {});
     println!(
-        "scene {} ({} triangles), {photons} photons per run ({:.2} segments and {:.2} Embree \
-         queries a photon), median of {repeats} runs",
+        "scene {} ({} triangles), {photons} photons per run ({:.2} segments a photon), median \
+         of {repeats} runs",
         path.display(),
         scene.triangle_count(),
-        traced_stats.segments as f64 / photons.max(1) as f64,
-        traced_stats.rays_cast as f64 / photons.max(1) as f64,
+        traced.segments as f64 / photons.max(1) as f64,
     );
     let mut rows = Vec::new();
-    for threads in [1usize, 2] {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .map_err(|e| Failure::Internal(e.to_string()))?;
-        let mut runs: [Vec<f64>; 8] = Default::default();
-        let mut store = RaySet::default();
-        pool.install(|| {
-            for _ in 0..repeats {
-                runs[0].push(raw_embree_rate(&bvh, &random));
-                let replayed = raw_embree_rate(&bvh, &replay);
-                runs[1].push(replayed);
-                runs[2].push(traced_stats.rays_cast as f64 / replayed);
-                runs[3].push(emission_seconds(&tracer, &settings));
-                runs[4].push(unstored_trace_seconds(&tracer, &settings));
-                let start = Instant::now();
-                let stats = trace_subset_into(
-                    &tracer,
-                    &settings,
-                    PhotonSubset::ALL,
-                    0,
-                    &|_| {},
-                    &mut store,
-                );
-                runs[5].push(start.elapsed().as_secs_f64());
-                std::hint::black_box(store.len());
-                runs[6].push(stats.rays_cast as f64);
-                let start = Instant::now();
-                let (fresh, _) = trace_photons(&tracer, &settings, &|_| {});
-                runs[7].push(start.elapsed().as_secs_f64());
-                std::hint::black_box(fresh.len());
-            }
-        });
-        let [random_rate, replayed_rate, replay, emission, unstored, full, rays, fresh] =
-            runs.map(median);
-        rows.push(TraceTimes {
-            threads,
-            random_rate,
-            replayed_rate,
-            tracer_rate: rays / full,
-            photon_rate: photons as f64 / full,
-            segment_rate: traced_stats.segments as f64 / full,
-            replay,
-            emission,
-            unstored,
-            full,
-            fresh,
-        });
+    for (keep_from, _) in KEPT_FROM {
+        let recorded = RecordedQueries::record(&tracer, &bvh, &settings, keep_from);
+        for threads in [1usize, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map_err(|e| Failure::Internal(e.to_string()))?;
+            let mut runs: [Vec<f64>; 7] = Default::default();
+            let mut store = RaySet::default();
+            let mut stored = 0;
+            pool.install(|| {
+                for _ in 0..repeats {
+                    runs[0].push(raw_embree_rate(&bvh, &random));
+                    runs[1].push(replay_seconds(&bvh, &recorded));
+                    runs[2].push(emission_seconds(&tracer, &settings));
+                    runs[3].push(answered_trace_seconds(
+                        &tracer, &settings, keep_from, &recorded,
+                    ));
+                    runs[4].push(unstored_trace_seconds(&tracer, &settings, keep_from));
+                    let start = Instant::now();
+                    trace_subset_into(
+                        &tracer,
+                        &settings,
+                        PhotonSubset::ALL,
+                        keep_from,
+                        &|_| {},
+                        &mut store,
+                    );
+                    runs[5].push(start.elapsed().as_secs_f64());
+                    stored = std::hint::black_box(store.len());
+                    let start = Instant::now();
+                    let (fresh, _) =
+                        trace_subset(&tracer, &settings, PhotonSubset::ALL, keep_from, &|_| {});
+                    runs[6].push(start.elapsed().as_secs_f64());
+                    std::hint::black_box(fresh.len());
+                }
+            });
+            let [random_rate, replay, emission, answered, unstored, full, fresh] = runs.map(median);
+            rows.push(TraceTimes {
+                keep_from,
+                threads,
+                random_rate,
+                queries: recorded.len() as f64,
+                stored: stored as f64,
+                replay,
+                emission,
+                answered,
+                unstored,
+                full,
+                fresh,
+            });
+        }
     }
+    let kept = |r: &TraceTimes| {
+        KEPT_FROM
+            .iter()
+            .find(|(k, _)| *k == r.keep_from)
+            .map_or("", |(_, name)| name)
+    };
     println!(
-        "| threads | Embree, random rays | Embree, the tracer's rays replayed | tracer, Embree rays | \
-         tracer / random | tracer / replayed | photons/s | segments/s |"
+        "| segments kept | threads | Embree queries a photon | Embree, random rays | Embree, \
+         the tracer's queries replayed | tracer, Embree queries | tracer / replayed | \
+         photons/s | segments stored/s |"
     );
-    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     for r in &rows {
         println!(
-            "| {} | {:.2} M/s | {:.2} M/s | {:.2} M/s | {:.2} | {:.2} | {:.2} M | {:.2} M |",
+            "| {} | {} | {:.2} | {:.2} M/s | {:.2} M/s | {:.2} M/s | {:.2} | {:.2} M | {:.2} M |",
+            kept(r),
             r.threads,
+            r.queries / photons.max(1) as f64,
             r.random_rate / 1e6,
-            r.replayed_rate / 1e6,
-            r.tracer_rate / 1e6,
-            r.tracer_rate / r.random_rate,
-            r.tracer_rate / r.replayed_rate,
-            r.photon_rate / 1e6,
-            r.segment_rate / 1e6
+            r.queries / r.replay / 1e6,
+            r.queries / r.full / 1e6,
+            r.ratio(),
+            photons as f64 / r.full / 1e6,
+            r.stored / r.full / 1e6,
         );
     }
     println!();
-    println!("where a photon's time goes (wall-clock ns a photon; parts by difference of runs):");
     println!(
-        "| threads | Embree queries | emission | bounces (sampling, albedo, roulette) | \
-         storing segments | whole tracer | fresh memory's page faults (first run) |"
+        "where a photon's time goes (wall-clock ns a photon; parts by difference of runs; \
+         \"together\": what Embree and the tracer's arithmetic cost run interleaved beyond \
+         each alone; ceiling: tracer / replayed were the tracer's own work free of that):"
     );
-    println!("| --- | --- | --- | --- | --- | --- | --- |");
+    println!(
+        "| segments kept | threads | Embree queries | emission | bounce arithmetic | together | \
+         storing segments | whole tracer | fresh store's page faults (first run) | own work / \
+         Embree | ceiling |"
+    );
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     let ns = 1e9 / photons.max(1) as f64;
     for r in &rows {
         println!(
-            "| {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | +{:.0} |",
+            "| {} | {} | {:.0} | {:.0} | {:.0} | {:+.0} | {:.0} | {:.0} | +{:.0} | {:.2} | {:.2} |",
+            kept(r),
             r.threads,
             r.replay * ns,
             r.emission * ns,
-            (r.unstored - r.emission - r.replay) * ns,
+            (r.answered - r.emission) * ns,
+            (r.unstored - r.answered - r.replay) * ns,
             (r.full - r.unstored) * ns,
             r.full * ns,
-            (r.fresh - r.full) * ns
+            (r.fresh - r.full) * ns,
+            r.own() / r.replay,
+            r.replay / (r.replay + r.own()),
         );
     }
     Ok(())

@@ -11,7 +11,7 @@
 use super::emit::cosine_hemisphere;
 use super::rays::MAX_DEPTH;
 use super::{EmitterTable, PhotonRng, RaySet, Segment};
-use crate::embree::TriangleScene;
+use crate::embree::{Hit, TriangleScene};
 use crate::geom::{offset_off_surface, sphere_exit};
 use crate::scene::Scene;
 use glam::{DVec3, Vec3};
@@ -151,26 +151,24 @@ impl<'a> Tracer<'a> {
         sphere_exit(origin, direction, self.bound_centre, self.bound_radius)
     }
 
-    /// Where a segment that lands at `t_hit` (at `point`, on a surface whose normal
-    /// towards the ray's side is `facing`) ends. Paper §2.1: it runs on through the
-    /// surface to the second intersection, so that discs of a concave corner are not
-    /// shadowed, and stops `end_margin` short of it.
+    /// Where a segment that lands at `t_hit` (on a surface whose normal towards the ray's
+    /// side is `facing`) ends. Paper §2.1: it runs on through the surface to the second
+    /// intersection, so that discs of a concave corner are not shadowed, and stops
+    /// `end_margin` short of it.
     #[inline]
     fn segment_end(
         &self,
         origin: Vec3,
         direction: Vec3,
-        point: Vec3,
         facing: Vec3,
         t_hit: f32,
         tag: u32,
+        closest_hit: &mut impl FnMut(Vec3, Vec3, u32) -> Option<Hit>,
     ) -> f32 {
+        let point = origin + t_hit * direction;
         let away = -facing;
         let through = offset_off_surface(point, away, self.extent);
-        match self
-            .bvh
-            .intersect_tagged(through, direction, 0.0, f32::INFINITY, !tag)
-        {
+        match closest_hit(through, direction, !tag) {
             Some(second) => {
                 // `through` sits `lift` off the first surface's plane; stepping back along
                 // the ray by lift/cos returns to that plane, so the second hit is at that
@@ -195,6 +193,25 @@ impl<'a> Tracer<'a> {
         keep_from: u8,
         sink: &mut impl FnMut(Segment),
     ) -> TraceStats {
+        let bvh = self.bvh;
+        self.trace_photon_answered(index, settings, keep_from, sink, &mut |o, d, tag| {
+            bvh.intersect_tagged(o, d, 0.0, f32::INFINITY, tag)
+        })
+    }
+
+    /// [`trace_photon`](Self::trace_photon) with every closest-hit query — origin, unit
+    /// direction and the ray's tag, over t in (0, ∞) — answered by `closest_hit` instead of
+    /// the BVH. Handing back answers recorded from the BVH in query order reproduces the
+    /// photon exactly without Embree's cost: `detp bench trace` times the tracer's own work
+    /// that way.
+    pub fn trace_photon_answered(
+        &self,
+        index: u64,
+        settings: &TraceSettings,
+        keep_from: u8,
+        sink: &mut impl FnMut(Segment),
+        closest_hit: &mut impl FnMut(Vec3, Vec3, u32) -> Option<Hit>,
+    ) -> TraceStats {
         let mut stats = TraceStats {
             photons: 1,
             ..TraceStats::default()
@@ -217,10 +234,7 @@ impl<'a> Tracer<'a> {
                 ^ (u32::from(depth) << 26)
                 ^ ((index >> 32) as u32).rotate_left(13);
             let kept = depth >= keep_from;
-            let Some(hit) = self
-                .bvh
-                .intersect_tagged(origin, direction, 0.0, f32::INFINITY, tag)
-            else {
+            let Some(hit) = closest_hit(origin, direction, tag) else {
                 let t_exit = self.bound_exit(origin, direction);
                 if t_exit > 0.0 {
                     stats.segments += 1;
@@ -253,7 +267,7 @@ impl<'a> Tracer<'a> {
                     origin,
                     direction,
                     t_hit: hit.t,
-                    t_end: self.segment_end(origin, direction, point, facing, hit.t, tag),
+                    t_end: self.segment_end(origin, direction, facing, hit.t, tag, closest_hit),
                     power,
                     depth,
                     landed: true,
