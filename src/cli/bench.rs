@@ -1,5 +1,7 @@
 //! `detp bench trace`: photon tracing speed against Embree's raw closest-hit rate on the
-//! same triangles, at 1 and 2 threads, in one process so the ratios are comparable.
+//! same triangles and against the tracer's own recorded queries replayed, and the tracer's
+//! own work timed with Embree's answers read back, at 1 and 2 threads, in one process so
+//! the ratios are comparable.
 
 use super::commands::{build_bvh, load_scene};
 use super::Failure;

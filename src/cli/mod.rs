@@ -232,12 +232,15 @@ enum SceneCommand {
 #[derive(Subcommand)]
 enum BenchCommand {
     /// Photons/s and segments/s at 1 and 2 threads next to Embree's raw closest-hit rate
-    /// on the same triangles, all measured in this run.
+    /// on the same triangles and the tracer's very queries replayed alone, with every
+    /// segment kept and with only the bounced ones, and where a photon's time goes; all
+    /// measured in this run.
     Trace {
         /// Scene to trace (default: the generated 72,500-triangle tree).
         #[arg(long)]
         scene: Option<PathBuf>,
-        /// Photons per timed run.
+        /// Photons per timed run. The bench holds every query the tracer makes and its
+        /// answer (about 60 bytes a query).
         #[arg(long, default_value = "2e5", value_parser = parse_count)]
         photons: u64,
         /// Timed runs per configuration; the median is reported.
