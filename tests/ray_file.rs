@@ -94,3 +94,37 @@ fn damaged_files_are_refused_with_the_reason() {
         assert!(err.contains(name) && err.contains(needle), "{name}: {err}");
     }
 }
+
+#[test]
+fn the_ray_file_does_not_depend_on_which_sincosf_glibc_picks() {
+    // glibc picks its FMA or its SSE2 `sincosf` by the CPU at run time, and every photon
+    // direction goes through it: a machine without FMA (a cluster node of another kind)
+    // must write the same bytes. GLIBC_TUNABLES masks FMA and AVX2 from the child process
+    // (on a CPU without them both runs take the SSE2 path). The two variants agree on
+    // every angle the tracer can ask for, 2π·k/2^24 (checked exhaustively, 2026-12-17,
+    // glibc 2.36); this keeps it so end to end.
+    let dir = tempfile::tempdir().unwrap();
+    let room = write(dir.path(), "room.gltf", &detp::generate::room::room_scene());
+    let trace = |name: &str, tunables: Option<&str>| -> Vec<u8> {
+        let out = dir.path().join(name);
+        let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_detp"));
+        command
+            .arg("trace")
+            .arg(&room)
+            .args(["--photons", "3e4", "--seed", "4", "--out"])
+            .arg(&out);
+        if let Some(tunables) = tunables {
+            command.env("GLIBC_TUNABLES", tunables);
+        }
+        let output = command.output().unwrap();
+        assert!(output.status.success(), "{output:?}");
+        std::fs::read(out).unwrap()
+    };
+    let native = trace("native.rays", None);
+    let without_fma = trace("without-fma.rays", Some("glibc.cpu.hwcaps=-FMA,-AVX2"));
+    assert!(native.len() > 100_000);
+    assert!(
+        native == without_fma,
+        "the ray file changed with glibc's sincosf variant"
+    );
+}

@@ -90,6 +90,7 @@ impl RecordedQueries {
     }
 }
 
+/// Indices of the photons in chunk `chunk` of a run of `photons`, as the tracer chunks them.
 fn chunk_photons(chunk: u64, photons: u64) -> std::ops::Range<u64> {
     chunk * TRACE_CHUNK..((chunk + 1) * TRACE_CHUNK).min(photons)
 }
