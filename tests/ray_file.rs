@@ -102,7 +102,7 @@ fn the_ray_file_does_not_depend_on_which_sincosf_glibc_picks() {
     // must write the same bytes. GLIBC_TUNABLES masks FMA and AVX2 from the child process
     // (on a CPU without them both runs take the SSE2 path). The two variants agree on
     // every angle the tracer can ask for, 2π·k/2^24 (checked exhaustively, 2026-12-17,
-    // glibc 2.36); this keeps it so end to end.
+    // glibc 2.36 and 2.41, which agree with each other too); this keeps it so end to end.
     let dir = tempfile::tempdir().unwrap();
     let room = write(dir.path(), "room.gltf", &detp::generate::room::room_scene());
     let trace = |name: &str, tunables: Option<&str>| -> Vec<u8> {
