@@ -30,22 +30,44 @@ impl PointSource {
     }
 }
 
-/// Points with irradiance and standard error as CSV:
-/// `x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b` (world coordinates; W/m²).
-pub fn points_csv(pts: &Points, irradiance: &[DVec3], standard_error: &[DVec3]) -> String {
-    let mut csv = String::from("x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b\n");
-    for (((w, n), e), se) in pts
-        .world
-        .iter()
-        .zip(&pts.normals)
-        .zip(irradiance)
-        .zip(standard_error)
-    {
+/// The header of `detp irradiance`'s CSV: the point (world coordinates, m; unit normal),
+/// the irradiance E (W/m², linear RGB), its statistical standard error `se`, the estimated
+/// bias that remains `bias` (NaN where the estimator gives none), the error bar `err` =
+/// √(se² + bias²) (W/m²) and the disc radius `d_m` the point was estimated at (m).
+pub const CSV_COLUMNS: &str =
+    "x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b,bias_r,bias_g,bias_b,err_r,err_g,err_b,d_m";
+
+/// Points with their estimates as CSV ([`CSV_COLUMNS`]).
+pub fn points_csv(pts: &Points, estimate: &Estimate) -> String {
+    let mut csv = format!("{CSV_COLUMNS}\n");
+    let stated = estimate.stated_error();
+    for (p, (w, n)) in pts.world.iter().zip(&pts.normals).enumerate() {
         let (x, y, z) = (coordinate(w.x), coordinate(w.y), coordinate(w.z));
+        let (e, se, bias) = (
+            estimate.irradiance[p],
+            estimate.standard_error[p],
+            estimate.bias[p],
+        );
+        let err = stated[p];
         let _ = writeln!(
             csv,
-            "{x},{y},{z},{},{},{},{},{},{},{},{},{}",
-            n.x, n.y, n.z, e.x, e.y, e.z, se.x, se.y, se.z
+            "{x},{y},{z},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            n.x,
+            n.y,
+            n.z,
+            e.x,
+            e.y,
+            e.z,
+            se.x,
+            se.y,
+            se.z,
+            bias.x,
+            bias.y,
+            bias.z,
+            err.x,
+            err.y,
+            err.z,
+            estimate.disc_radius[p]
         );
     }
     csv
@@ -256,37 +278,35 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
             return write_part_stats(args.stats.as_deref(), stats, phases);
         }
     };
-    let Estimate {
-        mut irradiance,
-        mut standard_error,
-        method,
-        radius,
-        mut stats,
-        ..
-    } = estimate;
     let back: Vec<DVec3> = back_point
         .iter()
-        .map(|&p| irradiance.get(p as usize).copied().unwrap_or(DVec3::ZERO))
+        .map(|&p| {
+            estimate
+                .irradiance
+                .get(p as usize)
+                .copied()
+                .unwrap_or(DVec3::ZERO)
+        })
         .collect();
-    irradiance.truncate(pts.len());
-    standard_error.truncate(pts.len());
+    let (method, radius) = (estimate.method, estimate.radius);
+    let mut estimate = estimate;
+    estimate.truncate(pts.len());
+    let mut stats = std::mem::take(&mut estimate.stats);
+    let irradiance = &estimate.irradiance;
 
     let mut written = Vec::new();
     for output in &args.outputs {
         let (path, result) = match output {
             Output::Csv(path) => (
                 path,
-                detp::atomic::write_bytes(
-                    path,
-                    points_csv(&pts, &irradiance, &standard_error).as_bytes(),
-                ),
+                detp::atomic::write_bytes(path, points_csv(&pts, &estimate).as_bytes()),
             ),
             Output::LitGltf(path) => (
                 path,
                 detp::output::lit::lit_document(
                     mesh,
                     &detp::output::lit::VertexIrradiance {
-                        front: &irradiance,
+                        front: irradiance,
                         back: &back,
                     },
                     format!(
@@ -311,7 +331,17 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
         Some(k) if method == detp::detp::Method::PhotonMap => {
             format!("k = {k} ({})", args.estimation.k)
         }
-        _ => format!("d = {radius:.5} m ({})", args.estimation.radius),
+        _ => {
+            let smallest = estimate.disc_radius.iter().copied().fold(radius, f32::min);
+            if smallest < radius {
+                format!(
+                    "d = {smallest:.5}–{radius:.5} m per point ({})",
+                    args.estimation.radius
+                )
+            } else {
+                format!("d = {radius:.5} m ({})", args.estimation.radius)
+            }
+        }
     };
     println!(
         "{}: {} points, {kernel}, mean E = ({:.5}, {:.5}, {:.5}) W/m²; wrote {}",

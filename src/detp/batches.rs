@@ -38,20 +38,24 @@ pub fn split(rays: &RaySet, min_depth: u8, batches: usize) -> Vec<RaySet> {
     out
 }
 
-/// Per-point batch sums of crossing power, accumulated batch by batch.
+/// Per-point batch sums of crossing power, per ring, accumulated batch by batch.
 #[derive(Debug, Clone)]
 pub struct BatchSums {
     /// Batches of the run (each carries 1/batches of its photons).
     pub batches: usize,
-    /// `sums[b][p]`: Σ power of batch b's segments crossing disc p (W, RGB).
+    /// Rings per point.
+    pub levels: usize,
+    /// `sums[b][p·levels + r]`: Σ power of batch b's segments crossing disc p in ring r
+    /// (W, RGB).
     pub sums: Vec<Vec<DVec3>>,
 }
 
 impl BatchSums {
-    /// No batch done yet of a run of `batches` batches.
-    pub fn new(batches: usize) -> BatchSums {
+    /// No batch done yet of a run of `batches` batches, `levels` rings a point.
+    pub fn new(batches: usize, levels: usize) -> BatchSums {
         BatchSums {
             batches,
+            levels,
             sums: Vec::new(),
         }
     }
@@ -62,36 +66,6 @@ impl BatchSums {
 
     pub fn done(&self) -> usize {
         self.sums.len()
-    }
-
-    /// Irradiance and standard error per point (W/m²) from the batches done so far, each
-    /// point's power over its support's area (m²); a point of area 0 reads 0.
-    pub fn irradiance(&self, areas: &[f64]) -> (Vec<DVec3>, Vec<DVec3>) {
-        let k = self.sums.len();
-        let points = self.sums.first().map_or(0, Vec::len);
-        let mut e = vec![DVec3::ZERO; points];
-        let mut se = vec![DVec3::ZERO; points];
-        if k == 0 {
-            return (e, se);
-        }
-        for p in 0..points {
-            if areas[p] <= 0.0 {
-                continue;
-            }
-            let scale = self.batches as f64 / areas[p];
-            let estimates: Vec<DVec3> = self.sums.iter().map(|b| b[p] * scale).collect();
-            let mean = estimates.iter().copied().sum::<DVec3>() / k as f64;
-            e[p] = mean;
-            if k > 1 {
-                let var = estimates
-                    .iter()
-                    .map(|x| (*x - mean) * (*x - mean))
-                    .sum::<DVec3>()
-                    / (k - 1) as f64;
-                se[p] = (var / k as f64).map(f64::sqrt);
-            }
-        }
-        (e, se)
     }
 }
 
@@ -140,18 +114,5 @@ mod tests {
                 assert_eq!(s.origin.x as usize % BATCHES, b);
             }
         }
-    }
-
-    #[test]
-    fn mean_and_standard_error_of_the_batches() {
-        let mut sums = BatchSums::new(BATCHES);
-        for b in 0..4 {
-            sums.push(vec![DVec3::splat(f64::from(b))]);
-        }
-        let (e, se) = sums.irradiance(&[1.0]);
-        // Estimates 16·b for b = 0..3: mean 24, sample sd 16·1.29, SE sd/2.
-        assert!((e[0].x - 24.0).abs() < 1e-4);
-        let sd = 16.0 * (5.0f64 / 3.0).sqrt();
-        assert!((se[0].x - sd / 2.0).abs() < 1e-4);
     }
 }

@@ -21,9 +21,10 @@
 //! area A = Σₖ free_k²·π/K instead of πd², so a locally uniform irradiance is still
 //! estimated without bias.
 //!
-//! A point whose every sector ray meets the back of a single-sided surface is inside
-//! closed geometry (the floor under a cabinet standing on it, a wall inside a box pushed
-//! into it): it is sealed, its area is 0 and it reads exactly 0.
+//! A point whose every sector ray meets the back of a single-sided surface, or whose ray
+//! straight along its normal does, is inside closed geometry (the floor under a cabinet
+//! standing on it, a wall inside a box pushed into it): it is sealed, its area is 0 and it
+//! reads exactly 0.
 //!
 //! The admission test runs after the one ray–disc kernel and takes the crossing point
 //! from the kernel's own arithmetic ([`crate::geom::disc::plane_meeting`]), so it is one
@@ -44,17 +45,22 @@ pub const DEFAULT_SECTORS: u32 = 32;
 /// Elevation of each sector's second ray above the tangent plane.
 pub const RAISE_DEGREES: f32 = 45.0;
 
-/// Each disc's support: the whole disc, or the disc clipped per sector.
+/// Each disc's support: the whole disc, or the disc clipped per sector; and the nested
+/// radii d/2ˡ, l < levels, at which the crossings are also counted (the rings of
+/// [`DiscSupport::ring`]), so that each point's radius can be chosen from its own
+/// crossings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DiscSupport {
     /// Sectors per disc; 0 for whole discs.
     sectors: u32,
+    /// Nested radii per disc: d, d/2, … d/2^(levels−1).
+    levels: usize,
     /// Squared free radius per disc and sector (disc-major).
     free_squared: Vec<f32>,
     /// Per disc, the smallest squared free radius: a crossing within it counts whatever
     /// its sector, so most crossings are decided without finding their sector.
     inner_squared: Vec<f32>,
-    /// Support area per disc (m²).
+    /// Support area per disc and level (disc-major, m²).
     areas: Vec<f64>,
     /// Sector rays cast.
     rays_cast: u64,
@@ -65,6 +71,7 @@ impl DiscSupport {
     pub fn whole(discs: &[Disc]) -> DiscSupport {
         DiscSupport {
             sectors: 0,
+            levels: 1,
             free_squared: Vec::new(),
             inner_squared: Vec::new(),
             areas: discs.iter().map(|d| disc_area(d.radius)).collect(),
@@ -115,7 +122,8 @@ impl DiscSupport {
                     reach = surface_extent(bvh, origin, disc, along, reach, &mut rays);
                     free.push(reach * reach);
                 }
-                if backs == k {
+                rays += 1;
+                if backs == k || covered_from_behind(scene, bvh, origin, disc.normal) {
                     free.fill(0.0);
                 }
                 progress(1);
@@ -124,6 +132,7 @@ impl DiscSupport {
             .collect();
         let mut support = DiscSupport {
             sectors,
+            levels: 1,
             free_squared: Vec::with_capacity(discs.len() * k),
             inner_squared: Vec::with_capacity(discs.len()),
             areas: Vec::with_capacity(discs.len()),
@@ -143,12 +152,49 @@ impl DiscSupport {
         support
     }
 
+    /// The same supports with crossings counted at `levels` nested radii d/2ˡ (1 to
+    /// [`MAX_LEVELS`]): the area at level l is the support cut at d/2ˡ, Σₖ min(freeₖ,
+    /// d/2ˡ)²·π/K, since the first surface met within d/2ˡ is the one met within d when it
+    /// is nearer.
+    pub fn with_levels(mut self, discs: &[Disc], levels: usize) -> DiscSupport {
+        let levels = levels.clamp(1, MAX_LEVELS);
+        let k = self.sectors as usize;
+        self.areas = discs
+            .iter()
+            .enumerate()
+            .flat_map(|(d, disc)| {
+                let free = &self.free_squared;
+                (0..levels).map(move |l| {
+                    let cut = level_squared(disc.radius, l);
+                    if k == 0 {
+                        disc_area(disc.radius) / f64::from(1u32 << (2 * l))
+                    } else {
+                        free[d * k..(d + 1) * k]
+                            .iter()
+                            .map(|&f| f64::from(f.min(cut)))
+                            .sum::<f64>()
+                            * std::f64::consts::PI
+                            / k as f64
+                    }
+                })
+            })
+            .collect();
+        self.levels = levels;
+        self
+    }
+
     /// Sectors per disc (0: whole discs).
     pub fn sectors(&self) -> u32 {
         self.sectors
     }
 
-    /// Support area of each disc (m²): what its crossing power is divided by.
+    /// Nested radii each disc's crossings are counted at.
+    pub fn levels(&self) -> usize {
+        self.levels
+    }
+
+    /// Support area of each disc at each level (disc-major, m²): what its crossing power
+    /// within that level's radius is divided by.
     pub fn areas(&self) -> &[f64] {
         &self.areas
     }
@@ -160,15 +206,28 @@ impl DiscSupport {
 
     /// Discs whose support is empty (sealed inside geometry).
     pub fn sealed(&self) -> usize {
-        self.areas.iter().filter(|&&a| a == 0.0).count()
+        self.areas
+            .iter()
+            .step_by(self.levels)
+            .filter(|&&a| a == 0.0)
+            .count()
     }
 
     /// Whether a segment that the kernel found crossing disc `index` (`disc`) crosses it
     /// within the support. Called only after the kernel said yes.
     #[inline]
     pub fn admits(&self, index: usize, disc: &Disc, origin: Vec3, direction: Vec3) -> bool {
-        if self.sectors == 0 {
-            return true;
+        self.ring(index, disc, origin, direction).is_some()
+    }
+
+    /// The ring of disc `index` that a segment the kernel found crossing it falls in —
+    /// the number of nested radii d/2ˡ, 1 ≤ l < levels, that still hold the crossing
+    /// point, so that level l counts the rings ≥ l — or None outside the support. Called
+    /// only after the kernel said yes.
+    #[inline]
+    pub fn ring(&self, index: usize, disc: &Disc, origin: Vec3, direction: Vec3) -> Option<usize> {
+        if self.sectors == 0 && self.levels == 1 {
+            return Some(0);
         }
         let (_, _, [px, py, pz]) = plane_meeting(
             origin.x,
@@ -180,8 +239,13 @@ impl DiscSupport {
             disc,
         );
         let r2 = px * px + py * py + pz * pz;
-        if r2 <= self.inner_squared[index] {
-            return true;
+        // Scaling by 4ˡ is exact in f32, so every method sees the same ring.
+        let outer = disc.radius * disc.radius;
+        let ring = (1..self.levels)
+            .take_while(|&l| r2 * f32::from(1u16 << (2 * l)) <= outer)
+            .count();
+        if self.sectors == 0 || r2 <= self.inner_squared[index] {
+            return Some(ring);
         }
         // The frame is the one the sector rays were cast in: the same function of the
         // same normal.
@@ -190,8 +254,28 @@ impl DiscSupport {
         let angle = p.dot(b).atan2(p.dot(t));
         let k = self.sectors as usize;
         let sector = (((angle + PI) * (k as f32 / (2.0 * PI))) as usize).min(k - 1);
-        r2 <= self.free_squared[index * k + sector]
+        (r2 <= self.free_squared[index * k + sector]).then_some(ring)
     }
+}
+
+/// The most nested radii a support counts crossings at (radii down to d/128).
+pub const MAX_LEVELS: usize = 8;
+
+/// (d/2ˡ)², exact in f32.
+pub fn level_squared(radius: f32, level: usize) -> f32 {
+    radius * radius / f32::from(1u16 << (2 * level))
+}
+
+/// Whether the first surface straight above the lifted point (along its normal) is the
+/// back of a single-sided surface: the point is inside closed geometry even where its disc
+/// reaches beyond the enclosure's walls in no direction — a floor point under a cabinet,
+/// more than d from its sides, whose in-plane rays meet nothing.
+fn covered_from_behind(scene: &Scene, bvh: &TriangleScene, origin: Vec3, normal: Vec3) -> bool {
+    bvh.intersect(origin, normal, 0.0, f32::INFINITY)
+        .is_some_and(|hit| {
+            !scene.material_of(hit.triangle).double_sided
+                && scene.triangle_area_normal(hit.triangle).1.dot(normal) > 0.0
+        })
 }
 
 /// Probes of the surface under a sector, at equal steps out to its reach.
@@ -281,6 +365,7 @@ mod tests {
             free[..k / 2].fill(0.25);
             let support = DiscSupport {
                 sectors,
+                levels: 1,
                 free_squared: free,
                 inner_squared: vec![0.25],
                 areas: vec![0.0],

@@ -8,10 +8,10 @@
 //! result is the same at any thread count, and the same as the point-major methods'.
 
 use super::clip::DiscSupport;
-use super::{apply_in_segment_order, Crossings, SEGMENT_BLOCK};
+use super::{apply_in_segment_order, slot, Crossings, SEGMENT_BLOCK};
 use crate::embree::DiscScene;
 use crate::photon::{PhotonSubset, RaySet, TraceSettings, TraceStats, Tracer, TRACE_CHUNK};
-use glam::{DVec3, Vec3};
+use glam::Vec3;
 use rayon::prelude::*;
 
 /// Work items handled in parallel before their lists are applied: a few per thread, which
@@ -27,11 +27,8 @@ pub fn estimate(
     support: &DiscSupport,
     record_pairs: bool,
 ) -> Crossings {
-    let mut out = Crossings {
-        power: vec![DVec3::ZERO; scene.discs().len()],
-        pairs: record_pairs.then(Vec::new),
-        ..Crossings::default()
-    };
+    let levels = support.levels();
+    let mut out = Crossings::empty(scene.discs().len(), levels, record_pairs);
     let discs = scene.discs();
     let blocks = rays.len().div_ceil(SEGMENT_BLOCK);
     for window in (0..blocks).collect::<Vec<_>>().chunks(window()) {
@@ -47,8 +44,8 @@ pub fn estimate(
                     tests +=
                         u64::from(scene.crossings(origin, direction, rays.t_end[s], &mut |d| {
                             let disc = &discs[d as usize];
-                            if support.admits(d as usize, disc, origin, direction) {
-                                list.push((d, s as u32))
+                            if let Some(ring) = support.ring(d as usize, disc, origin, direction) {
+                                list.push((slot(d, ring, levels), s as u32))
                             }
                         }));
                 }
@@ -65,7 +62,7 @@ pub fn estimate(
     out
 }
 
-/// One photon chunk's crossings (disc, segment power) in segment order, its ray–disc
+/// One photon chunk's crossings (slot, segment power) in segment order, its ray–disc
 /// tests and its tracing counts.
 type StreamedChunk = (Vec<(u32, Vec3)>, u64, TraceStats);
 
@@ -82,10 +79,8 @@ pub fn estimate_streaming(
     progress: &(dyn Fn(u64) + Sync),
 ) -> (Crossings, TraceStats) {
     let discs = scene.discs();
-    let mut out = Crossings {
-        power: vec![DVec3::ZERO; scene.discs().len()],
-        ..Crossings::default()
-    };
+    let levels = support.levels();
+    let mut out = Crossings::empty(discs.len(), levels, false);
     let mut trace_stats = TraceStats::default();
     let count = subset.len(settings.photons);
     let chunks = count.div_ceil(TRACE_CHUNK);
@@ -106,8 +101,10 @@ pub fn estimate_streaming(
                             seg.t_end,
                             &mut |d| {
                                 let disc = &discs[d as usize];
-                                if support.admits(d as usize, disc, seg.origin, seg.direction) {
-                                    list.push((d, seg.power))
+                                if let Some(ring) =
+                                    support.ring(d as usize, disc, seg.origin, seg.direction)
+                                {
+                                    list.push((slot(d, ring, levels), seg.power))
                                 }
                             },
                         ));
@@ -121,8 +118,8 @@ pub fn estimate_streaming(
         for (list, tests, stats) in lists {
             out.tests += tests;
             trace_stats.add(&stats);
-            for (disc, power) in list {
-                out.power[disc as usize] += power.as_dvec3();
+            for (slot, power) in list {
+                out.power[slot as usize] += power.as_dvec3();
                 out.crossings += 1;
             }
         }

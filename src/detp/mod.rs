@@ -95,11 +95,15 @@ impl FromStr for Method {
     }
 }
 
-/// What a DETP method found: per disc, the summed power of the segments crossing it.
+/// What a DETP method found: per disc and ring, the summed power of the segments crossing
+/// it (rings: [`clip::DiscSupport::ring`]).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Crossings {
-    /// Σ power of crossing segments per disc (W, RGB), in the discs' order.
+    /// Σ power of crossing segments per disc and ring (W, RGB; disc-major, `levels` rings a
+    /// disc), in the discs' order.
     pub power: Vec<DVec3>,
+    /// Rings per disc: the support's levels.
+    pub levels: usize,
     /// Ray–disc kernel evaluations.
     pub tests: u64,
     /// Kernel answers "crosses".
@@ -109,12 +113,37 @@ pub struct Crossings {
 }
 
 impl Crossings {
-    /// Irradiance (W/m²) per disc: power over its support's area (πd² for whole discs;
-    /// 0 where the area is 0).
+    /// No crossing yet for `discs` discs of `levels` rings each.
+    pub fn empty(discs: usize, levels: usize, record_pairs: bool) -> Crossings {
+        Crossings {
+            power: vec![DVec3::ZERO; discs * levels],
+            levels,
+            tests: 0,
+            crossings: 0,
+            pairs: record_pairs.then(Vec::new),
+        }
+    }
+
+    /// Σ power per disc and level: level l holds the rings ≥ l, summed from the innermost
+    /// ring outwards (a fixed order, so every method gives the same bits).
+    pub fn power_by_level(&self) -> Vec<DVec3> {
+        cumulate_rings(&self.power, self.levels)
+    }
+
+    /// Power per disc within its whole radius (every ring).
+    pub fn total_power(&self) -> Vec<DVec3> {
+        self.power_by_level()
+            .into_iter()
+            .step_by(self.levels.max(1))
+            .collect()
+    }
+
+    /// Irradiance (W/m²) per disc within its whole radius: power over its support's area
+    /// (πd² for whole discs; 0 where the area is 0).
     pub fn irradiance(&self, support: &clip::DiscSupport) -> Vec<DVec3> {
-        self.power
+        self.total_power()
             .iter()
-            .zip(support.areas())
+            .zip(support.areas().iter().step_by(support.levels()))
             .map(|(p, &a)| if a > 0.0 { *p / a } else { DVec3::ZERO })
             .collect()
     }
@@ -276,24 +305,45 @@ pub fn estimate_timed(
     ))
 }
 
-/// Applies segment-major crossing lists — each `(disc, segment)` in increasing segment
-/// order, lists in order — so that every disc sums its segments in increasing order, the
-/// order the point-major methods use.
+/// Ring sums (disc-major, `levels` a disc) made cumulative per level: level l of a disc is
+/// Σ of its rings ≥ l, added from the innermost ring outwards.
+pub fn cumulate_rings(rings: &[DVec3], levels: usize) -> Vec<DVec3> {
+    let mut out = rings.to_vec();
+    if levels > 1 {
+        for disc in out.chunks_mut(levels) {
+            for l in (0..levels - 1).rev() {
+                disc[l] += disc[l + 1];
+            }
+        }
+    }
+    out
+}
+
+/// Applies segment-major crossing lists — each `(slot, segment)`, slot = disc·levels +
+/// ring, in increasing segment order, lists in order — so that every ring sums its
+/// segments in increasing order, the order the point-major methods use.
 pub(crate) fn apply_in_segment_order(
     lists: impl IntoIterator<Item = Vec<(u32, u32)>>,
     rays: &RaySet,
     out: &mut Crossings,
 ) {
+    let levels = out.levels as u32;
     for list in lists {
-        for (disc, segment) in list {
+        for (slot, segment) in list {
             let s = segment as usize;
-            out.power[disc as usize] += rays.power_f64(s);
+            out.power[slot as usize] += rays.power_f64(s);
             out.crossings += 1;
             if let Some(pairs) = &mut out.pairs {
-                pairs.push((segment, disc));
+                pairs.push((segment, slot / levels));
             }
         }
     }
+}
+
+/// The crossing slot of disc `disc` in ring `ring` of a support with `levels` rings.
+#[inline]
+pub(crate) fn slot(disc: u32, ring: usize, levels: usize) -> u32 {
+    disc * levels as u32 + ring as u32
 }
 
 /// Segments per work item of the segment-major methods; lists are applied in item order.

@@ -9,10 +9,10 @@
 //! signs), collects the discs of the leaves it passes, and tests each once with the kernel.
 
 use super::clip::DiscSupport;
-use super::{apply_in_segment_order, Crossings, SEGMENT_BLOCK};
+use super::{apply_in_segment_order, slot, Crossings, SEGMENT_BLOCK};
 use crate::geom::disc::{crosses, Disc};
 use crate::photon::RaySet;
-use glam::{DVec3, Vec3};
+use glam::Vec3;
 use rayon::prelude::*;
 
 /// Deepest octree accepted (the hard-case limit; 8^20 cells is far beyond any scene).
@@ -212,11 +212,8 @@ pub fn estimate(
         tree.disc_count,
         "the octree was built over these discs"
     );
-    let mut out = Crossings {
-        power: vec![DVec3::ZERO; discs.len()],
-        pairs: record_pairs.then(Vec::new),
-        ..Crossings::default()
-    };
+    let levels = support.levels();
+    let mut out = Crossings::empty(discs.len(), levels, record_pairs);
     let blocks = rays.len().div_ceil(SEGMENT_BLOCK);
     let lists: Vec<(Vec<(u32, u32)>, u64)> = (0..blocks)
         .into_par_iter()
@@ -235,10 +232,11 @@ pub fn estimate(
                 tests += candidates.len() as u64;
                 for &d in &candidates {
                     let disc = &discs[d as usize];
-                    if crosses(origin, direction, rays.t_end[s], disc)
-                        && support.admits(d as usize, disc, origin, direction)
-                    {
-                        list.push((d, s as u32));
+                    if !crosses(origin, direction, rays.t_end[s], disc) {
+                        continue;
+                    }
+                    if let Some(ring) = support.ring(d as usize, disc, origin, direction) {
+                        list.push((slot(d, ring, levels), s as u32));
                     }
                 }
             }

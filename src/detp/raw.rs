@@ -1,6 +1,6 @@
 //! `raw`: every segment against every disc, O(nR·nP) — the exactness oracle.
 
-use super::clip::DiscSupport;
+use super::clip::{DiscSupport, MAX_LEVELS};
 use super::scan::{scan, SegmentSlices};
 use super::Crossings;
 use crate::geom::disc::Disc;
@@ -15,18 +15,19 @@ pub fn estimate(
     record_pairs: bool,
 ) -> Crossings {
     let slices = SegmentSlices::of(rays);
-    let per_disc: Vec<(DVec3, u64, Vec<u32>)> = discs
+    let levels = support.levels();
+    let per_disc: Vec<([DVec3; MAX_LEVELS], u64, Vec<u32>)> = discs
         .par_iter()
         .enumerate()
         .map(|(d, disc)| {
-            let mut power = DVec3::ZERO;
+            let mut power = [DVec3::ZERO; MAX_LEVELS];
             let mut count = 0u64;
             let mut list = Vec::new();
             scan(&slices, disc, |i| {
-                if !support.admits(d, disc, rays.origin(i), rays.direction(i)) {
+                let Some(ring) = support.ring(d, disc, rays.origin(i), rays.direction(i)) else {
                     return;
-                }
-                power += rays.power_f64(i);
+                };
+                power[ring] += rays.power_f64(i);
                 count += 1;
                 if record_pairs {
                     list.push(i as u32);
@@ -36,13 +37,14 @@ pub fn estimate(
         })
         .collect();
     let mut out = Crossings {
-        power: Vec::with_capacity(discs.len()),
+        power: Vec::with_capacity(discs.len() * levels),
+        levels,
         tests: rays.len() as u64 * discs.len() as u64,
         crossings: 0,
         pairs: record_pairs.then(Vec::new),
     };
     for (d, (power, count, list)) in per_disc.into_iter().enumerate() {
-        out.power.push(power);
+        out.power.extend_from_slice(&power[..levels]);
         out.crossings += count;
         if let Some(pairs) = &mut out.pairs {
             pairs.extend(list.into_iter().map(|s| (s, d as u32)));

@@ -17,7 +17,7 @@
 //! Parallel over fixed runs of the sorted points (their size depends only on the point
 //! count, never on the thread count); each run builds its own chain.
 
-use super::clip::DiscSupport;
+use super::clip::{DiscSupport, MAX_LEVELS};
 use super::scan::{scan, SegmentSlices};
 use super::{morton, Crossings};
 use crate::geom::disc::Disc;
@@ -197,7 +197,7 @@ pub fn estimate(
 
     struct RunResult {
         /// (disc, power, crossings, crossing segments)
-        per_disc: Vec<(u32, DVec3, u64, Vec<u32>)>,
+        per_disc: Vec<(u32, [DVec3; MAX_LEVELS], u64, Vec<u32>)>,
         tests: u64,
         stats: SphereCacheStats,
     }
@@ -241,15 +241,17 @@ pub fn estimate(
                     None => (all, None),
                 };
                 result.tests += slices.len() as u64;
-                let mut power = DVec3::ZERO;
+                let mut power = [DVec3::ZERO; MAX_LEVELS];
                 let mut count = 0u64;
                 let mut list = Vec::new();
                 scan(&slices, disc, |i| {
                     let s = index.map_or(i, |idx| idx[i] as usize);
-                    if !support.admits(d as usize, disc, rays.origin(s), rays.direction(s)) {
+                    let Some(ring) =
+                        support.ring(d as usize, disc, rays.origin(s), rays.direction(s))
+                    else {
                         return;
-                    }
-                    power += rays.power_f64(s);
+                    };
+                    power[ring] += rays.power_f64(s);
                     count += 1;
                     if record_pairs {
                         list.push(s as u32);
@@ -261,12 +263,8 @@ pub fn estimate(
         })
         .collect();
 
-    let mut out = Crossings {
-        power: vec![DVec3::ZERO; discs.len()],
-        tests: 0,
-        crossings: 0,
-        pairs: record_pairs.then(Vec::new),
-    };
+    let levels = support.levels();
+    let mut out = Crossings::empty(discs.len(), levels, record_pairs);
     let mut stats = SphereCacheStats {
         spheres: radii.len(),
         capped,
@@ -278,7 +276,8 @@ pub fn estimate(
         stats.sphere_tests += run.stats.sphere_tests;
         stats.peak_chain_segments = stats.peak_chain_segments.max(run.stats.peak_chain_segments);
         for (d, power, count, list) in run.per_disc {
-            out.power[d as usize] = power;
+            let first = d as usize * levels;
+            out.power[first..first + levels].copy_from_slice(&power[..levels]);
             out.crossings += count;
             if let Some(pairs) = &mut out.pairs {
                 pairs.extend(list.into_iter().map(|s| (s, d)));

@@ -7,7 +7,7 @@
 //! points and options); shard 0 also computes the direct light, which is per point rather
 //! than per photon, and carries it with the support areas.
 //!
-//! Layout (version 1), all little-endian:
+//! Layout (version 2), all little-endian:
 //!
 //! | offset | size | field |
 //! | --- | --- | --- |
@@ -19,12 +19,14 @@
 //! | 24 | 8 | job digest (u64, [`job_digest`]) |
 //! | 32 | 8 | points P (u64) |
 //! | 40 | 4 | batches held h (u32) |
-//! | 44 | 4 | flags (u32): bit 0 shared per-point data follows (shard 0), bit 1 it includes direct light |
-//! | 48 | 8 | description size m in bytes (u64) |
-//! | 56 | m | description, JSON: the command to rerun, photons, method, radius, notes, statistics, counts, phase times |
-//! | 56 + m | 4h | the batches held (u32 each, increasing) |
-//! | … | 24 P h | per batch held, per point: Σ power of the crossing segments r, g, b (f64, W) |
-//! | … | 8 P | with bit 0: each point's support area (f64, m²) |
+//! | 44 | 4 | flags (u32): bit 0 shared per-point data follows (shard 0), bit 1 it includes direct light, bit 2 each point's radius is chosen from its crossings |
+//! | 48 | 4 | nested radii L a disc counts at (u32, 1 to 8) |
+//! | 52 | 4 | 0 (reserved) |
+//! | 56 | 8 | description size m in bytes (u64) |
+//! | 64 | m | description, JSON: the command to rerun, photons, method, radius, notes, statistics, counts, phase times |
+//! | 64 + m | 4h | the batches held (u32 each, increasing) |
+//! | … | 24 P L h | per batch held, per point and ring: Σ power of the crossing segments r, g, b (f64, W) |
+//! | … | 8 P L | with bit 0: each point's support area per level (f64, m²) |
 //! | … | 48 P | with bit 1: direct irradiance r, g, b, then its standard error r, g, b (f64, W/m²) |
 //! | end | 8 | XXH3-64 of every byte before it |
 //!
@@ -33,7 +35,9 @@
 //! knows the pipeline's parts, not how they are computed or combined.
 
 use super::direct::DirectLight;
+use super::radius::RadiusRule;
 use super::Options;
+use crate::detp::clip::MAX_LEVELS;
 use crate::detp::points::Points;
 use crate::detp::Method;
 use crate::scene::Scene;
@@ -43,9 +47,9 @@ use std::fmt;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-pub const PARTIAL_FILE_VERSION: u32 = 1;
+pub const PARTIAL_FILE_VERSION: u32 = 2;
 const MAGIC: &[u8; 8] = b"DETPPART";
-const HEADER_BYTES: usize = 56;
+const HEADER_BYTES: usize = 64;
 
 /// Which batches one machine traces: shard `index` of `count` takes the batches b with
 /// b mod count = index.
@@ -114,7 +118,7 @@ impl PartCounts {
 /// The per-point data every shard derives but only shard 0 carries.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Shared {
-    /// Each point's support area (m²).
+    /// Each point's support area per level (point-major, m²).
     pub areas: Vec<f64>,
     /// None with `--direct detp`.
     pub direct: Option<DirectLight>,
@@ -130,7 +134,11 @@ pub struct Partial {
     pub photons: u64,
     pub points: usize,
     pub method: Method,
+    /// Outer disc radius (m).
     pub radius: f32,
+    /// Nested radii d/2ˡ each disc counts its crossings at.
+    pub levels: usize,
+    pub rule: RadiusRule,
     pub streamed: bool,
     pub from_ray_file: bool,
     pub notes: Vec<String>,
@@ -142,7 +150,8 @@ pub struct Partial {
     /// Seconds per phase of this part.
     pub phases: serde_json::Map<String, serde_json::Value>,
     pub shared: Option<Shared>,
-    /// `(b, power)`: batch b's Σ crossing power per point (W, RGB), batches increasing.
+    /// `(b, power)`: batch b's Σ crossing power per point and ring (W, RGB; point-major),
+    /// batches increasing.
     pub sums: Vec<(usize, Vec<DVec3>)>,
 }
 
@@ -239,15 +248,24 @@ pub fn write_partial_file(
             .map(|d| [d.shadow_rays, d.area_samples]),
     });
     let description = serde_json::to_vec(&description).expect("JSON of plain values");
-    let flags = match &part.shared {
+    let shared_flags = match &part.shared {
         None => 0u32,
         Some(Shared { direct: None, .. }) => 1,
         Some(Shared {
             direct: Some(_), ..
         }) => 3,
     };
+    let flags = shared_flags
+        | if part.rule == RadiusRule::PerPoint {
+            4
+        } else {
+            0
+        };
     let mut out = Vec::with_capacity(
-        HEADER_BYTES + description.len() + part.sums.len() * (4 + 24 * part.points) + 64,
+        HEADER_BYTES
+            + description.len()
+            + part.sums.len() * (4 + 24 * part.points * part.levels)
+            + 64,
     );
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&PARTIAL_FILE_VERSION.to_le_bytes());
@@ -258,6 +276,8 @@ pub fn write_partial_file(
     out.extend_from_slice(&(part.points as u64).to_le_bytes());
     out.extend_from_slice(&(part.sums.len() as u32).to_le_bytes());
     out.extend_from_slice(&flags.to_le_bytes());
+    out.extend_from_slice(&(part.levels as u32).to_le_bytes());
+    out.extend_from_slice(&0u32.to_le_bytes());
     out.extend_from_slice(&(description.len() as u64).to_le_bytes());
     out.extend_from_slice(&description);
     for (b, _) in &part.sums {
@@ -333,17 +353,21 @@ pub fn read_partial_file(path: &Path) -> Result<PartialFile, PartialFileError> {
     let points = c.u64();
     let held = c.u32() as u64;
     let flags = c.u32();
+    let levels = c.u32();
+    let reserved = c.u32();
     let described = c.u64();
     let shared = flags & 1 != 0;
     let direct = flags & 2 != 0;
+    let slots = u128::from(points) * u128::from(levels);
     // Sizes in u128, so that no header, however damaged, overflows them.
     let expected = HEADER_BYTES as u128
         + u128::from(described)
-        + u128::from(held) * (4 + 24 * u128::from(points))
-        + if shared { 8 * u128::from(points) } else { 0 }
+        + u128::from(held) * (4 + 24 * slots)
+        + if shared { 8 * slots } else { 0 }
         + if direct { 48 * u128::from(points) } else { 0 }
         + 8;
-    if expected != bytes.len() as u128 || flags > 3 || (direct && !shared) {
+    let levels_valid = (1..=MAX_LEVELS as u32).contains(&levels) && reserved == 0;
+    if expected != bytes.len() as u128 || flags > 7 || (direct && !shared) || !levels_valid {
         return Err(fail(format!(
             "damaged or truncated: the header implies {expected} bytes, the file has {}",
             bytes.len()
@@ -359,6 +383,7 @@ pub fn read_partial_file(path: &Path) -> Result<PartialFile, PartialFileError> {
         )));
     }
     let points = points as usize;
+    let levels = levels as usize;
     let text = c.take(described as usize);
     let d: serde_json::Value =
         serde_json::from_slice(text).map_err(|e| fail(format!("damaged description ({e})")))?;
@@ -394,10 +419,10 @@ pub fn read_partial_file(path: &Path) -> Result<PartialFile, PartialFileError> {
     }
     let sums = held_batches
         .into_iter()
-        .map(|b| (b, c.vectors(points)))
+        .map(|b| (b, c.vectors(points * levels)))
         .collect();
     let shared = shared.then(|| {
-        let areas = (0..points).map(|_| c.f64()).collect();
+        let areas = (0..points * levels).map(|_| c.f64()).collect();
         let direct = direct.then(|| {
             let [shadow_rays, area_samples]: [u64; 2] =
                 serde_json::from_value(d["direct_counts"].clone()).unwrap_or([0, 0]);
@@ -417,6 +442,12 @@ pub fn read_partial_file(path: &Path) -> Result<PartialFile, PartialFileError> {
         points,
         method,
         radius: d["radius_m"].as_f64().ok_or_else(|| bad("radius_m"))? as f32,
+        levels,
+        rule: if flags & 4 != 0 {
+            RadiusRule::PerPoint
+        } else {
+            RadiusRule::Fixed
+        },
         streamed: d["streamed"].as_bool().ok_or_else(|| bad("streamed"))?,
         from_ray_file: d["from_ray_file"]
             .as_bool()

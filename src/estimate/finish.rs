@@ -1,0 +1,198 @@
+//! Finishing a run: the parts of its shards (or the one part of a whole run) combined
+//! batch by batch in order, each point's radius chosen and its bias estimated
+//! ([`super::radius`]), the direct light added, and the run's statistics gathered. Pure
+//! arithmetic on plain data: nothing is traced, printed or written.
+
+use super::direct::DirectLight;
+use super::partial::{PartCounts, Partial};
+use super::radius::{choose, PointEstimates, RadiusRule};
+use super::{Estimate, EstimateError};
+use crate::detp::batches::{self, BatchSums};
+use crate::detp::{IndexReport, Method};
+use glam::DVec3;
+use serde_json::json;
+
+/// Each point's estimate from the batches done so far (areas per point and level), with
+/// the direct light added to the irradiance and its standard error.
+pub(super) fn combine(
+    sums: &BatchSums,
+    areas: &[f64],
+    rule: RadiusRule,
+    direct: Option<&DirectLight>,
+) -> PointEstimates {
+    let mut estimates = choose(&sums.sums, sums.batches, areas, sums.levels, rule);
+    add_direct(
+        direct,
+        &mut estimates.irradiance,
+        &mut estimates.standard_error,
+    );
+    estimates
+}
+
+/// The estimate from the parts of one run: its batches in order (a prefix of them where
+/// a target error stopped the run), the shared parts from shard 0. One part of shard
+/// 0/1 is the whole run; the parts of shards 0/N … N−1/N give the same bits, since each
+/// batch's sums are the same numbers either way and are combined in the same order.
+pub fn finish(parts: &[Partial]) -> Result<Estimate, EstimateError> {
+    let Some(first) = parts.iter().find(|p| p.shared.is_some()) else {
+        return Err(EstimateError::Internal(
+            "no part carries the shared per-point data (shard 0)".into(),
+        ));
+    };
+    let shared = first.shared.as_ref().expect("found with shared data");
+    let sums = batches_in_order(parts, first)?;
+    let mut estimates = combine(&sums, &shared.areas, first.rule, shared.direct.as_ref());
+    if first.points == 0 {
+        estimates = PointEstimates::default();
+    }
+    let stats = run_stats(parts, first, &sums, &estimates);
+    let disc_radius = estimates
+        .level
+        .iter()
+        .map(|&l| first.radius / f32::from(1u16 << l))
+        .collect();
+    Ok(Estimate {
+        irradiance: estimates.irradiance,
+        standard_error: estimates.standard_error,
+        bias: estimates.bias,
+        disc_radius,
+        method: first.method,
+        radius: first.radius,
+        notes: first.notes.clone(),
+        stats,
+    })
+}
+
+/// The parts' batch sums, each batch once, in batch order (up to the first one missing).
+fn batches_in_order(parts: &[Partial], first: &Partial) -> Result<BatchSums, EstimateError> {
+    let batches = first.batches;
+    let mut by_batch: Vec<Option<&Vec<DVec3>>> = vec![None; batches];
+    for part in parts {
+        if part.levels != first.levels || part.points != first.points {
+            return Err(EstimateError::Internal(
+                "the parts count different points or radii".into(),
+            ));
+        }
+        for (b, power) in &part.sums {
+            if *b >= batches || by_batch[*b].replace(power).is_some() {
+                return Err(EstimateError::Internal(format!(
+                    "batch {b} is missing from or repeated in the parts"
+                )));
+            }
+        }
+    }
+    let mut sums = BatchSums::new(batches, first.levels);
+    for power in by_batch.iter().map_while(|p| *p) {
+        sums.push(power.clone());
+    }
+    Ok(sums)
+}
+
+/// The run's statistics: shard 0's setup, the counts and phase times of every part, and
+/// what the estimates say of themselves.
+fn run_stats(
+    parts: &[Partial],
+    first: &Partial,
+    sums: &BatchSums,
+    estimates: &PointEstimates,
+) -> serde_json::Map<String, serde_json::Value> {
+    let mut counts = PartCounts::default();
+    let mut phases = serde_json::Map::new();
+    for part in parts {
+        counts.add(&part.counts);
+        for (name, seconds) in &part.phases {
+            let total = phases.get(name).and_then(|v| v.as_f64()).unwrap_or(0.0)
+                + seconds.as_f64().unwrap_or(0.0);
+            phases.insert(name.clone(), json!(total));
+        }
+    }
+    let method = first.method;
+    let mut stats = first.setup_stats.clone();
+    if let Some((_, report)) = parts
+        .iter()
+        .filter_map(|p| p.index_report.as_ref())
+        .max_by_key(|(b, _)| *b)
+    {
+        stats.insert("index".into(), report.clone());
+    }
+    if first.streamed {
+        stats.insert("streamed".into(), json!(true));
+    }
+    if !first.from_ray_file {
+        stats.insert("photons".into(), json!(counts.photons_traced));
+        stats.insert("segments_traced".into(), json!(counts.segments_traced));
+    }
+    stats.insert(
+        "segments".into(),
+        json!(if first.streamed {
+            counts.segments_traced
+        } else {
+            counts.stored_segments
+        }),
+    );
+    if method.is_detp() {
+        stats.insert("ray_disc_tests".into(), json!(counts.tests));
+        stats.insert("crossings".into(), json!(counts.crossings));
+    }
+    if method == Method::Landing {
+        stats.insert("landings_within_radius".into(), json!(counts.crossings));
+    }
+    stats.insert("batches".into(), json!(sums.done()));
+    stats.insert(
+        "photons_used".into(),
+        json!(first.photons as f64 * sums.done() as f64 / first.batches as f64),
+    );
+    stats.insert(
+        "p95_relative_standard_error".into(),
+        json!(batches::p95_relative_error(
+            &estimates.irradiance,
+            &estimates.standard_error
+        )),
+    );
+    stats.insert(
+        "p95_relative_stated_error".into(),
+        json!(batches::p95_relative_error(
+            &estimates.irradiance,
+            &estimates.stated_error()
+        )),
+    );
+    let mut per_level = vec![0usize; first.levels];
+    for &l in &estimates.level {
+        per_level[usize::from(l)] += 1;
+    }
+    stats.insert("points_per_radius_level".into(), json!(per_level));
+    stats.insert("method".into(), json!(method.name()));
+    stats.insert("radius_m".into(), json!(first.radius));
+    stats.insert("threads".into(), json!(rayon::current_num_threads()));
+    stats.insert("phases".into(), serde_json::Value::Object(phases));
+    stats
+}
+
+/// Adds the direct light and its standard error (independent of DETP's) to `e`, `se`.
+pub(super) fn add_direct(direct: Option<&DirectLight>, e: &mut [DVec3], se: &mut [DVec3]) {
+    if let Some(d) = direct {
+        for (p, (e, se)) in e.iter_mut().zip(se.iter_mut()).enumerate() {
+            *e += d.irradiance[p];
+            *se = (*se * *se + d.standard_error[p] * d.standard_error[p]).map(f64::sqrt);
+        }
+    }
+}
+
+pub(super) fn index_json(report: Option<IndexReport>) -> serde_json::Value {
+    match report {
+        Some(IndexReport::SphereCache(s)) => {
+            json!({"spheres": s.spheres, "capped": s.capped, "rebuilds": s.rebuilds,
+            "sphere_tests": s.sphere_tests, "peak_chain_segments": s.peak_chain_segments})
+        }
+        Some(IndexReport::DiscEmbree { discs }) => json!({"discs": discs}),
+        Some(IndexReport::DiscOctree {
+            depth,
+            nodes,
+            references,
+            bytes,
+        }) => {
+            json!({"depth": depth, "nodes": nodes, "references": references, "memory_bytes": bytes})
+        }
+        _ => json!({}),
+    }
+}

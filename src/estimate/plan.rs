@@ -1,0 +1,514 @@
+//! Planning a run: what every shard fixes before it traces — the photons (traced, or read
+//! from a ray file), the outer radius and the nested levels below it, the method, the
+//! memory it will take, the discs' supports, and (where it is carried) the direct light.
+//! Everything here is a deterministic function of the scene, the points and the options,
+//! so every shard plans the same run. Nothing is traced for the estimate itself (only the
+//! pilot that measures the landing density), nothing is printed or written.
+
+use super::direct::{direct_irradiance, DirectLight};
+use super::radius::RadiusRule;
+use super::{
+    check_memory, DirectMode, EstimateError, MethodChoice, Options, PhaseClock, Progress, Shard,
+    MAX_BATCHES,
+};
+use crate::detp::batches;
+use crate::detp::clip::DiscSupport;
+use crate::detp::memory::{self, IndexPlan};
+use crate::detp::points::{Points, Radius};
+use crate::detp::{select, Method};
+use crate::embree::TriangleScene;
+use crate::geom::disc::Disc;
+use crate::photon::{
+    read_ray_file, trace_subset, PhotonSubset, RaySet, TraceSettings, Tracer, BYTES_PER_SEGMENT,
+};
+use crate::scene::Scene;
+use serde_json::json;
+
+type Stats = serde_json::Map<String, serde_json::Value>;
+
+/// Expected DETP crossings per disc that `--radius auto` aims at for 10⁶ photons, at its
+/// outer radius; it grows as N^(2/3), so d shrinks as N^(-1/6): bias (∝ d²) and noise
+/// (∝ 1/(d·√N)) then fall together as N^(-1/3) — the error keeps falling with photons,
+/// without a floor. Chosen by measurement (docs/methods.md, "Parameters that follow the
+/// error"); each point then shrinks its own disc where bias shows ([`super::radius`]).
+pub const AUTO_CROSSINGS_AT_1E6: f64 = 800.0;
+/// The photon map's k for 10⁶ photons under `--k auto`; it grows as N^(2/3), like the
+/// crossings per disc of `--radius auto`, so that r_k shrinks as N^(-1/6) and the photon
+/// map's noise (1/√k) and bias (∝ r_k²) fall together instead of the noise staying at
+/// 1/√k. Chosen by measurement (docs/speed-against-error.md).
+pub const AUTO_K_AT_1E6: f64 = 400.0;
+/// `--radius auto` never exceeds this share of the scene's diagonal.
+pub const AUTO_MAX_RADIUS_SHARE: f32 = 0.05;
+/// Nested radii d, d/2, … d/32 a disc counts its crossings at under `--radius auto`: a
+/// pocket between objects a few centimetres apart needs discs ~30× smaller than an open
+/// surface's (docs/methods.md, "A radius for each point").
+pub const AUTO_LEVELS: usize = 6;
+/// Nested radii under a fixed `--radius`: the paper's disc, and half of it for the bias
+/// estimate.
+pub const FIXED_LEVELS: usize = 2;
+/// Photons of the run traced first to measure the landing density.
+const PILOT_PHOTONS: u64 = 1 << 14;
+
+/// What `--radius auto` measured and chose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AutoRadius {
+    pub radius: f32,
+    /// Landings of the segments DETP counts, per m² of surface, for the whole run.
+    pub landing_density: f64,
+    /// Crossings per disc aimed at.
+    pub crossings_per_disc: f64,
+}
+
+/// The radius that gives about `AUTO_CROSSINGS_AT_1E6 · (N/10⁶)^(2/3)` crossings per disc
+/// at the measured landing density (landings per photon over the surface area, sides
+/// that can receive light counted: double-sided surfaces twice).
+pub fn auto_radius(scene: &Scene, photons: u64, landings_per_photon: f64) -> AutoRadius {
+    let area: f64 = (0..scene.triangle_count() as u32)
+        .map(|t| {
+            let sides = if scene.material_of(t).double_sided {
+                2.0
+            } else {
+                1.0
+            };
+            sides * f64::from(scene.triangle_area_normal(t).0)
+        })
+        .sum();
+    let density = photons as f64 * landings_per_photon / area.max(f64::MIN_POSITIVE);
+    let crossings = AUTO_CROSSINGS_AT_1E6 * (photons as f64 / 1e6).powf(2.0 / 3.0);
+    let largest = AUTO_MAX_RADIUS_SHARE * scene.bounds.diagonal();
+    let radius = if density > 0.0 {
+        ((crossings / (std::f64::consts::PI * density)).sqrt() as f32).min(largest)
+    } else {
+        largest
+    };
+    AutoRadius {
+        radius,
+        landing_density: density,
+        crossings_per_disc: crossings,
+    }
+}
+
+/// The photon map's k under `--k auto` for a run of `photons` photons:
+/// `AUTO_K_AT_1E6 · (N/10⁶)^(2/3)`, at least 1.
+pub fn auto_k(photons: u64) -> usize {
+    (AUTO_K_AT_1E6 * (photons as f64 / 1e6).powf(2.0 / 3.0))
+        .round()
+        .max(1.0) as usize
+}
+
+/// Segments and landings DETP will count, per photon: measured on a pilot of the run's
+/// own photons (or on the ray file).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SegmentCounts {
+    segments_per_photon: f64,
+    landings_per_photon: f64,
+}
+
+impl SegmentCounts {
+    /// The counts of `parts`, the segments of `photons` photons.
+    fn of(parts: &[RaySet], photons: u64) -> SegmentCounts {
+        let p = photons.max(1) as f64;
+        SegmentCounts {
+            segments_per_photon: parts.iter().map(RaySet::len).sum::<usize>() as f64 / p,
+            landings_per_photon: parts.iter().map(RaySet::landed_count).sum::<usize>() as f64 / p,
+        }
+    }
+}
+
+/// The segment depth DETP starts counting at.
+fn min_depth(direct: DirectMode) -> u8 {
+    match direct {
+        DirectMode::ShadowRays => 1,
+        DirectMode::Detp => 0,
+    }
+}
+
+/// What the pipeline fixes before it traces the batches: the same in every shard.
+pub(super) struct Plan<'a> {
+    pub tracer: Tracer<'a>,
+    pub settings: TraceSettings,
+    /// A ray file's photon count and its rays split by batch.
+    pub file_rays: Option<(u64, Vec<RaySet>)>,
+    pub photons: u64,
+    pub depth_from: u8,
+    /// The outer radius d (m): every disc is indexed at it.
+    pub radius: f32,
+    /// Nested radii d/2ˡ each disc counts its crossings at.
+    pub levels: usize,
+    pub rule: RadiusRule,
+    pub method: Method,
+    pub stream: bool,
+    pub discs: Vec<Disc>,
+    pub support: DiscSupport,
+    /// Computed only where it is needed: the whole run, or shard 0.
+    pub direct: Option<DirectLight>,
+    pub notes: Vec<String>,
+    pub stats: Stats,
+    pub phases: PhaseClock,
+}
+
+/// The photons a run counts: a ray file's, split by batch, or the run's own, measured on a
+/// pilot of every k-th photon (so the pilot sees the run's emitters).
+struct PhotonSource {
+    file_rays: Option<(u64, Vec<RaySet>)>,
+    photons: u64,
+    counts: SegmentCounts,
+}
+
+fn photon_source(
+    scene: &Scene,
+    tracer: &Tracer,
+    settings: &TraceSettings,
+    options: &Options,
+    depth_from: u8,
+    stats: &mut Stats,
+) -> Result<PhotonSource, EstimateError> {
+    let scene_name = scene.source.display().to_string();
+    if options.rays.is_none() && tracer.emitters().is_empty() && options.photons > 0 {
+        return Err(EstimateError::Input(format!(
+            "{scene_name}: the scene has no lights and no emissive surfaces: {}",
+            crate::scene::NO_LIGHT_ADVICE
+        )));
+    }
+    let Some(path) = &options.rays else {
+        let photons = options.photons;
+        let subset = PhotonSubset {
+            first: 0,
+            step: (photons / PILOT_PHOTONS).max(1),
+        };
+        let (rays, _) = trace_subset(tracer, settings, subset, depth_from, &|_| {});
+        return Ok(PhotonSource {
+            file_rays: None,
+            photons,
+            counts: SegmentCounts::of(std::slice::from_ref(&rays), subset.len(photons)),
+        });
+    };
+    let (header, rays) = read_ray_file(path).map_err(|e| EstimateError::Input(e.to_string()))?;
+    if header.scene_hash != scene.content_hash() {
+        return Err(EstimateError::Input(format!(
+            "{}: these rays were traced in another scene (or another version of {scene_name})",
+            path.display()
+        )));
+    }
+    stats.insert("photons".into(), json!(header.photons));
+    let parts = batches::split(&rays, depth_from, options.batches);
+    Ok(PhotonSource {
+        counts: SegmentCounts::of(&parts, header.photons),
+        photons: header.photons,
+        file_rays: Some((header.photons, parts)),
+    })
+}
+
+/// The outer radius (m) and how each point's radius is chosen below it.
+fn outer_radius(
+    scene: &Scene,
+    options: &Options,
+    source: &PhotonSource,
+    notes: &mut Vec<String>,
+    stats: &mut Stats,
+) -> Result<(f32, RadiusRule), EstimateError> {
+    let (radius, rule) = match options.radius {
+        Radius::Absolute(r) => (r, RadiusRule::Fixed),
+        Radius::Relative(f) => (f * scene.bounds.diagonal(), RadiusRule::Fixed),
+        Radius::Auto => {
+            let auto = auto_radius(scene, source.photons, source.counts.landings_per_photon);
+            notes.push(format!(
+                "radius auto: d ≤ {:.5} m, for ~{:.0} crossings per disc at {:.4e} landings/m², each point down to d/{} where bias shows",
+                auto.radius,
+                auto.crossings_per_disc,
+                auto.landing_density,
+                1u32 << (AUTO_LEVELS - 1)
+            ));
+            stats.insert(
+                "radius_auto".into(),
+                json!({"landing_density_per_m2": auto.landing_density,
+                       "crossings_per_disc": auto.crossings_per_disc}),
+            );
+            (auto.radius, RadiusRule::PerPoint)
+        }
+    };
+    if !(radius.is_finite() && radius > 0.0) {
+        return Err(EstimateError::Input(format!(
+            "{}: --radius {} gives {radius} m for this scene; give an absolute radius",
+            scene.source.display(),
+            options.radius
+        )));
+    }
+    Ok((radius, rule))
+}
+
+/// The method (fixed, or from r = Δx/d) and whether it streams photons into the disc BVH.
+fn choose_method(
+    points: &Points,
+    radius: f32,
+    segments: f64,
+    scene: &Scene,
+    options: &Options,
+    notes: &mut Vec<String>,
+    stats: &mut Stats,
+) -> (Method, bool) {
+    let spacing = points.mean_spacing();
+    let auto_choice = select::choose(
+        spacing,
+        radius,
+        segments,
+        scene.bounding_radius(),
+        options.q,
+    );
+    stats.insert("method_auto".into(), json!(auto_choice.method.name()));
+    stats.insert("mean_spacing_m".into(), json!(spacing));
+    let method = match options.method {
+        MethodChoice::Fixed(m) => m,
+        MethodChoice::Auto => {
+            notes.push(format!(
+                "method auto: {} ({})",
+                auto_choice.method, auto_choice.reason
+            ));
+            auto_choice.method
+        }
+    };
+    let stream = method == Method::DiscEmbree && options.rays.is_none();
+    (method, stream)
+}
+
+/// The nested radii a method's discs count at: the landing peer has one radius.
+fn levels_of(method: Method, rule: RadiusRule) -> usize {
+    match (method.is_detp(), rule) {
+        (false, _) => 1,
+        (true, RadiusRule::PerPoint) => AUTO_LEVELS,
+        (true, RadiusRule::Fixed) => FIXED_LEVELS,
+    }
+}
+
+/// Refuses a run whose rays, index or per-point sums would pass `--max-memory`.
+#[allow(clippy::too_many_arguments)]
+fn check_plan_memory(
+    method: Method,
+    stream: bool,
+    discs: usize,
+    levels: usize,
+    radius: f32,
+    segments: f64,
+    scene: &Scene,
+    options: &Options,
+    stats: &mut Stats,
+) -> Result<(), EstimateError> {
+    // Batches are traced one at a time (the photon map keeps them all).
+    let held = if method == Method::PhotonMap {
+        segments
+    } else {
+        segments / options.batches as f64
+    };
+    let from_file = options.rays.is_some();
+    let ray_bytes = if stream || from_file {
+        0.0
+    } else {
+        held * BYTES_PER_SEGMENT as f64
+    };
+    if !stream && !from_file {
+        check_memory(
+            &format!("storing the rays of {} photons", options.photons),
+            ray_bytes,
+            options.memory_limit,
+            "lower --photons, or use --method disc-embree, which streams rays instead of storing them",
+        )?;
+    }
+    let index_advice = match method {
+        Method::DiscOctree => "lower --depth or --radius, or use --method disc-embree",
+        Method::SphereCache | Method::PhotonMap | Method::Landing => "lower --photons",
+        _ => "use fewer points (--samples, --points)",
+    };
+    let plan = IndexPlan {
+        method,
+        points: discs,
+        segments: held,
+        radius,
+        octree_depth: options.octree_depth,
+        q: options.q,
+        threads: rayon::current_num_threads(),
+    };
+    let index_bytes = memory::index_bytes(&plan, scene);
+    check_memory(
+        &format!("the {method} index over {discs} points"),
+        index_bytes,
+        options.memory_limit,
+        index_advice,
+    )?;
+    // Every batch's ring sums are kept until the end: the selection pairs them.
+    let sums_bytes = (discs * levels * options.batches * 24) as f64;
+    check_memory(
+        &format!(
+            "the per-point sums of {} batches at {levels} radii",
+            options.batches
+        ),
+        sums_bytes,
+        options.memory_limit,
+        "use fewer points, fewer --batches, or a fixed --radius (2 radii instead of 6)",
+    )?;
+    if discs
+        .checked_mul(levels)
+        .is_none_or(|slots| slots > u32::MAX as usize)
+    {
+        return Err(EstimateError::Input(format!(
+            "{discs} points at {levels} radii are more than 2³² crossing slots; use fewer points"
+        )));
+    }
+    stats.insert(
+        "planned_memory_bytes".into(),
+        json!({"rays": ray_bytes, "index": index_bytes, "sums": sums_bytes}),
+    );
+    Ok(())
+}
+
+/// Each disc's support at `levels` nested radii: clipped by the geometry around it (the
+/// default) or whole.
+#[allow(clippy::too_many_arguments)]
+fn supports(
+    discs: &[Disc],
+    levels: usize,
+    method: Method,
+    scene: &Scene,
+    bvh: &TriangleScene,
+    options: &Options,
+    progress: &(dyn Fn(Progress) + Sync),
+    stats: &mut Stats,
+) -> DiscSupport {
+    if options.clip_sectors == 0 || !method.is_detp() {
+        return DiscSupport::whole(discs).with_levels(discs, levels);
+    }
+    progress(Progress::Begin {
+        phase: "clipping discs",
+        total: discs.len() as u64,
+        unit: "discs",
+    });
+    let s = DiscSupport::clipped(discs, scene, bvh, options.clip_sectors, &|n| {
+        progress(Progress::Advance(n))
+    });
+    progress(Progress::End);
+    stats.insert(
+        "clip".into(),
+        json!({"sectors": s.sectors(), "rays": s.rays_cast(), "sealed_points": s.sealed()}),
+    );
+    s.with_levels(discs, levels)
+}
+
+/// The direct light by shadow rays, where this shard carries it (or as given).
+#[allow(clippy::too_many_arguments)]
+fn direct_light(
+    scene: &Scene,
+    bvh: &TriangleScene,
+    points: &Points,
+    options: &Options,
+    shard: Shard,
+    given: Option<&DirectLight>,
+    progress: &(dyn Fn(Progress) + Sync),
+    stats: &mut Stats,
+) -> Option<DirectLight> {
+    match options.direct {
+        DirectMode::ShadowRays if given.is_some() => given.cloned(),
+        DirectMode::ShadowRays if shard.carries_shared() => {
+            progress(Progress::Begin {
+                phase: "direct light",
+                total: points.len() as u64,
+                unit: "points",
+            });
+            let d = direct_irradiance(
+                scene,
+                bvh,
+                &points.positions,
+                &points.normals,
+                options.direct_samples,
+                options.seed,
+                &|n| progress(Progress::Advance(n)),
+            );
+            progress(Progress::End);
+            stats.insert(
+                "direct".into(),
+                json!({"shadow_rays": d.shadow_rays, "area_samples": d.area_samples,
+                       "shadow_rays_per_point": d.shadow_rays as f64 / points.len().max(1) as f64}),
+            );
+            Some(d)
+        }
+        DirectMode::ShadowRays | DirectMode::Detp => None,
+    }
+}
+
+/// Radius, method, memory checks, supports and (for the shard carrying it) direct light.
+pub(super) fn plan<'a>(
+    scene: &'a Scene,
+    bvh: &'a TriangleScene,
+    points: &Points,
+    options: &Options,
+    shard: Shard,
+    direct: Option<&DirectLight>,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Plan<'a>, EstimateError> {
+    if !(2..=MAX_BATCHES).contains(&options.batches) {
+        return Err(EstimateError::Input(format!(
+            "{} photon batches; a run takes 2 to {MAX_BATCHES}",
+            options.batches
+        )));
+    }
+    let mut phases = PhaseClock::start();
+    let mut notes = Vec::new();
+    let mut stats = Stats::new();
+    let depth_from = min_depth(options.direct);
+    let tracer = Tracer::new(scene, bvh);
+    let settings = TraceSettings {
+        photons: options.photons,
+        seed: options.seed,
+        max_bounces: options.max_bounces,
+    };
+    let source = photon_source(scene, &tracer, &settings, options, depth_from, &mut stats)?;
+    let segments = source.counts.segments_per_photon * source.photons as f64;
+    let (radius, rule) = outer_radius(scene, options, &source, &mut notes, &mut stats)?;
+    phases.lap("setup_seconds");
+
+    let discs = points.discs(radius);
+    let (method, stream) = choose_method(
+        points, radius, segments, scene, options, &mut notes, &mut stats,
+    );
+    let levels = levels_of(method, rule);
+    check_plan_memory(
+        method,
+        stream,
+        discs.len(),
+        levels,
+        radius,
+        segments,
+        scene,
+        options,
+        &mut stats,
+    )?;
+    let support = supports(
+        &discs, levels, method, scene, bvh, options, progress, &mut stats,
+    );
+    phases.lap("clip_seconds");
+    let direct = direct_light(
+        scene, bvh, points, options, shard, direct, progress, &mut stats,
+    );
+    phases.lap("direct_seconds");
+    stats.insert("seed".into(), json!(options.seed));
+    stats.insert("q".into(), json!(options.q));
+    stats.insert("direct_light".into(), json!(options.direct.to_string()));
+    stats.insert("counted_from_bounce".into(), json!(depth_from));
+    stats.insert("radius_levels".into(), json!(levels));
+    Ok(Plan {
+        tracer,
+        settings,
+        file_rays: source.file_rays,
+        photons: source.photons,
+        depth_from,
+        radius,
+        levels,
+        rule,
+        method,
+        stream,
+        discs,
+        support,
+        direct,
+        notes,
+        stats,
+        phases,
+    })
+}
