@@ -10,7 +10,8 @@
 //! geometry around it (`clip`); the support test runs after the kernel in every method.
 //! Two peers DETP is compared with, not DETP methods, share `landing`'s k-d tree of photon
 //! landings: `photon_map` (Jensen's k nearest landings) and `landing` (the landings within
-//! a fixed distance).
+//! a fixed distance). Before their discs are built, `snap` moves points a hair off their
+//! surface (taken from another copy of the scene) onto it.
 //!
 //! This layer uses `photon` (segments), `embree` (the disc BVH) and `geom`; it writes no
 //! files and prints nothing.
@@ -27,6 +28,7 @@ pub mod points;
 pub mod raw;
 pub mod scan;
 pub mod select;
+pub mod snap;
 pub mod sphere_cache;
 
 use crate::embree::{Device, DiscScene, EmbreeError};
