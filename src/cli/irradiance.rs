@@ -409,7 +409,12 @@ pub fn estimate(
     bars.report(detp::estimate::Progress::End);
     let mut estimate = result?;
     for note in &estimate.notes {
-        println!("{note}");
+        // A warning says the results may not be what the user meant: on stderr, where it
+        // is seen when stdout is redirected.
+        match note.strip_prefix("warning: ") {
+            Some(warning) => eprintln!("detp: warning: {warning}"),
+            None => println!("{note}"),
+        }
     }
     if let Some(serde_json::Value::Object(inner)) = estimate.stats.remove("phases") {
         phases.absorb(inner);

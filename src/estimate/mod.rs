@@ -558,6 +558,21 @@ fn plan<'a>(
     }
     phases.lap("setup_seconds");
 
+    // Points a hair off their surface (taken from another copy of the scene) would read as
+    // sealed: the discs and the direct light are computed at the snapped points, while the
+    // caller's points, and so the output, keep the coordinates the user gave.
+    let snapped = crate::detp::snap::snap_to_surfaces(points, scene, bvh);
+    notes.extend(snapped.notes(points, scene));
+    stats.insert(
+        "snap".into(),
+        json!({"moved": snapped.moved, "largest_move_m": snapped.largest_move,
+               "tolerance_m": snapped.tolerance, "outside_bounds": snapped.outside_bounds.len()}),
+    );
+    let on_surfaces = Points {
+        positions: snapped.positions,
+        ..points.clone()
+    };
+    let points = &on_surfaces;
     let discs = points.discs(radius);
     let spacing = points.mean_spacing();
     let auto_choice = select::choose(
