@@ -299,7 +299,7 @@ fn points_inside_closed_geometry_still_read_exactly_zero() {
 fn a_point_beside_the_scene_is_named_in_a_warning() {
     let dir = tempfile::tempdir().unwrap();
     let points = dir.path().join("points.csv");
-    std::fs::write(&points, "x,y,z,nx,ny,nz\n0,0,0,0,1,0\n5,5,5,0,1,0\n").unwrap();
+    std::fs::write(&points, "x,y,z,nx,ny,nz\n0.05,0,0.5,0,1,0\n5,5,5,0,1,0\n").unwrap();
     let out = dir.path().join("e.csv");
     let run = detp_ok(&[
         "irradiance",
@@ -317,7 +317,10 @@ fn a_point_beside_the_scene_is_named_in_a_warning() {
         .find(|l| l.starts_with("detp: warning: "))
         .unwrap_or_else(|| panic!("no warning in {stderr}"));
     assert!(
-        warning.starts_with("detp: warning: 1 of 2 points lie outside the scene's bounds [("),
+        warning.starts_with(
+            "detp: warning: 1 of 2 points lie outside the scene's bounds \
+             [(0, 0, 0) .. (0.556, 0.5488, 0.5592)] m"
+        ),
         "{warning}"
     );
     assert!(
@@ -327,5 +330,5 @@ fn a_point_beside_the_scene_is_named_in_a_warning() {
     let rows = irradiance_rows(&out);
     assert_eq!(rows[1][..3], [5.0, 5.0, 5.0], "the point as given");
     assert_eq!(rows[1][6..9], [0.0, 0.0, 0.0]);
-    assert!(rows[0][6] > 0.0, "the floor's centre is lit");
+    assert!(rows[0][6] > 0.0, "the floor is lit");
 }
