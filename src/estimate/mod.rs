@@ -3,7 +3,8 @@
 //!
 //! ```text
 //! plan      options ─► outer radius d (fixed, or from the photon density) and its nested
-//!                      levels d/2ˡ ─► discs ─► supports (clipped, per level)
+//!                      levels d/2ˡ ─► points a hair off their surface snapped onto it
+//!                  ─► discs ─► supports (clipped, per level)
 //!                  ─► method (fixed, or from r = Δx/d) ─► memory checks
 //!                  ─► direct light by shadow rays (or none: the paper's pure DETP)
 //! batches   16 interleaved photon batches: trace (or split a ray file) and query, or
