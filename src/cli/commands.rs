@@ -3,7 +3,8 @@
 use super::progress;
 use super::{Failure, LoadFlags};
 use detp::embree::{BuildQuality, Device, TriangleScene};
-use detp::generate::{cornell, forest, room, tree};
+use detp::generate::{cornell, dining, forest, room, tree};
+use detp::output::gltf_writer::GltfDocument;
 use detp::photon::{trace_photons, write_ray_file, RayFileHeader, TraceSettings, Tracer};
 use detp::scene::{self, AlphaMode, LightKind, LoadOptions, Projection, Scene, NO_LIGHT_ADVICE};
 use serde_json::json;
@@ -395,7 +396,15 @@ pub fn scene_cornell(out: &Path) -> Result<(), Failure> {
 }
 
 pub fn scene_room(out: &Path) -> Result<(), Failure> {
-    let doc = room::room_scene();
+    write_counted(&room::room_scene(), out)
+}
+
+pub fn scene_dining(out: &Path) -> Result<(), Failure> {
+    write_counted(&dining::dining_scene(), out)
+}
+
+/// Writes `doc` and says how many triangles it holds.
+fn write_counted(doc: &GltfDocument, out: &Path) -> Result<(), Failure> {
     doc.write(out)
         .map_err(|e| Failure::Input(format!("{}: cannot write ({e})", out.display())))?;
     let triangles: usize = doc.meshes.iter().map(|m| m.indices.len() / 3).sum();

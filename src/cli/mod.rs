@@ -227,6 +227,14 @@ enum SceneCommand {
         #[arg(long, value_name = "FILE")]
         out: PathBuf,
     },
+    /// A cluttered 8 m × 3 m × 6 m dining room: a table set for six (plates, bowls,
+    /// thin-walled glasses, cutlery, a kettle), slatted chairs, a shelf unit of books, and
+    /// four point lights; gaps of 1 to 3 cm that no light reaches directly.
+    Dining {
+        /// Output file: .glb, or .gltf with the buffer embedded.
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+    },
 }
 
 #[derive(Subcommand)]
@@ -1144,6 +1152,7 @@ fn execute_sharded(
         ),
         Command::Scene(SceneCommand::Cornell { out }) => commands::scene_cornell(&out),
         Command::Scene(SceneCommand::Room { out }) => commands::scene_room(&out),
+        Command::Scene(SceneCommand::Dining { out }) => commands::scene_dining(&out),
         Command::Bench(BenchCommand::Irradiance {
             scene,
             photons,

@@ -40,7 +40,7 @@ pub struct Block {
 }
 
 impl Block {
-    const fn new(min: [f32; 3], max: [f32; 3]) -> Block {
+    pub(super) const fn new(min: [f32; 3], max: [f32; 3]) -> Block {
         Block {
             min: Vec3::from_array(min),
             max: Vec3::from_array(max),
@@ -101,7 +101,7 @@ pub fn shelf_light(board: &Block) -> Vec3 {
 }
 
 /// Adds a flat convex polygon, its front looking along `front` (corners in either order).
-fn push_polygon(mesh: &mut MeshData, corners: &[Vec3], front: Vec3) {
+pub(super) fn push_polygon(mesh: &mut MeshData, corners: &[Vec3], front: Vec3) {
     let n = (corners[1] - corners[0]).cross(corners[2] - corners[0]);
     let flip = n.dot(front) < 0.0;
     let normal = if flip { -n } else { n }.normalize();
@@ -122,14 +122,14 @@ fn push_polygon(mesh: &mut MeshData, corners: &[Vec3], front: Vec3) {
 /// Point of `block` with coordinate `t[axis]` ∈ [0, 1] across it along each axis. Ends
 /// come out exactly as `min` and `max`, so faces built from the same block share edges
 /// bit for bit.
-fn lerp_in(block: &Block, t: Vec3) -> Vec3 {
+pub(super) fn lerp_in(block: &Block, t: Vec3) -> Vec3 {
     (Vec3::ONE - t) * block.min + t * block.max
 }
 
 /// Adds the face of `block` across `axis` on its `max` side (else its `min` side), cut
 /// into `cells` quads along the two other axes (taken in cyclic order after `axis`),
 /// its front looking along ±`axis` as `outward` says.
-fn push_face(
+pub(super) fn push_face(
     mesh: &mut MeshData,
     block: &Block,
     axis: usize,
@@ -163,7 +163,7 @@ fn push_face(
     }
 }
 
-fn empty_mesh(name: &str, material: usize) -> MeshData {
+pub(super) fn empty_mesh(name: &str, material: usize) -> MeshData {
     MeshData {
         name: name.into(),
         normals: Some(Vec::new()),
@@ -173,7 +173,7 @@ fn empty_mesh(name: &str, material: usize) -> MeshData {
 }
 
 /// A closed box looking out, one quad per face.
-fn box_mesh(name: &str, block: &Block, material: usize) -> MeshData {
+pub(super) fn box_mesh(name: &str, block: &Block, material: usize) -> MeshData {
     let mut mesh = empty_mesh(name, material);
     for axis in 0..3 {
         for max in [false, true] {
@@ -236,7 +236,7 @@ fn shade_mesh(material: usize) -> MeshData {
     mesh
 }
 
-fn material(name: &str, rgb: [f32; 3]) -> MaterialData {
+pub(super) fn material(name: &str, rgb: [f32; 3]) -> MaterialData {
     MaterialData {
         name: name.into(),
         base_color: Vec3::from_array(rgb),
@@ -244,7 +244,12 @@ fn material(name: &str, rgb: [f32; 3]) -> MaterialData {
     }
 }
 
-fn point_light(name: &str, position: Vec3, color: Vec3, intensity: f32) -> PunctualLight {
+pub(super) fn point_light(
+    name: &str,
+    position: Vec3,
+    color: Vec3,
+    intensity: f32,
+) -> PunctualLight {
     PunctualLight {
         name: name.into(),
         kind: LightData::Point,
@@ -411,52 +416,8 @@ pub fn room_scene() -> GltfDocument {
 
 #[cfg(test)]
 mod tests {
+    use super::super::mesh_checks::{open_edges, signed_volume};
     use super::*;
-    use std::collections::HashMap;
-
-    fn key(p: Vec3) -> [u32; 3] {
-        p.to_array().map(f32::to_bits)
-    }
-
-    /// Directed edges (by exact corner positions) of `meshes` that no triangle runs
-    /// back along: none for a closed, consistently wound surface.
-    fn open_edges(meshes: &[&MeshData]) -> Vec<(Vec3, Vec3)> {
-        let mut count: HashMap<([u32; 3], [u32; 3]), i32> = HashMap::new();
-        let mut ends = HashMap::new();
-        for mesh in meshes {
-            for t in mesh.indices.chunks(3) {
-                for k in 0..3 {
-                    let (a, b) = (
-                        mesh.positions[t[k] as usize],
-                        mesh.positions[t[(k + 1) % 3] as usize],
-                    );
-                    let (ka, kb) = (key(a), key(b));
-                    ends.insert(ka, a);
-                    ends.insert(kb, b);
-                    if let Some(c) = count.get_mut(&(kb, ka)) {
-                        *c -= 1;
-                        if *c == 0 {
-                            count.remove(&(kb, ka));
-                        }
-                    } else {
-                        *count.entry((ka, kb)).or_insert(0) += 1;
-                    }
-                }
-            }
-        }
-        count.keys().map(|(a, b)| (ends[a], ends[b])).collect()
-    }
-
-    /// Volume enclosed by the triangles (divergence theorem): positive when they look out.
-    fn signed_volume(mesh: &MeshData) -> f64 {
-        mesh.indices
-            .chunks(3)
-            .map(|t| {
-                let [a, b, c] = [0, 1, 2].map(|k| mesh.positions[t[k] as usize].as_dvec3());
-                a.dot(b.cross(c)) / 6.0
-            })
-            .sum()
-    }
 
     #[test]
     fn the_room_is_a_closed_surface_looking_in() {
