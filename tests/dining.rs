@@ -1,7 +1,7 @@
 //! `detp scene dining` written by the CLI and read back through the public loader: the
 //! room is over 10 m across and keeps every photon, its lights hang in open air inside it,
 //! the two named pockets get no direct light while the open table top gets every light's,
-//! and the camera sees the table.
+//! and the camera sees the table and the shelf.
 
 mod common;
 
@@ -262,7 +262,7 @@ fn the_pockets_see_no_light_and_the_open_table_top_sees_every_light() {
 }
 
 #[test]
-fn the_camera_sees_the_table() {
+fn the_camera_sees_the_table_and_the_shelf() {
     let (scene, bvh) = dining();
     assert_eq!(scene.cameras.len(), 1);
     let camera = &scene.cameras[0];
@@ -279,13 +279,11 @@ fn the_camera_sees_the_table() {
         ("open table top", TABLE_OPEN),
         ("cereal box", Vec3::new(3.75, CEREAL_BOX.max.y, 3.0)),
         (
-            "table corner",
-            corner(TABLE_TOP.min.x + 0.02, TABLE_TOP.min.z + 0.02),
-        ),
-        (
-            "table corner",
+            "near corner",
             corner(TABLE_TOP.max.x - 0.02, TABLE_TOP.max.z - 0.02),
         ),
+        ("kettle's knob", Vec3::new(4.15, 0.965, 3.0)),
+        ("a shelf board's front", Vec3::new(1.2, 1.51, 0.32)),
     ];
     for (name, target) in targets {
         let p = in_frame(&scene, target);
