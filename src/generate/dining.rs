@@ -26,9 +26,10 @@
 //! surfaces, where photons that leak over an edge are the whole estimate.
 //!
 //! Walls, floor and ceiling are single-sided and look into the room, cut into quads that
-//! meet in shared corner vertices; everything solid is closed and looks out (boxes, and
-//! lathes of closed profiles: a glass is its outer wall, rim and inner wall, open only in
-//! the sense that its cavity is); the bowls are single open sheets and double-sided.
+//! meet in shared corner vertices; everything solid is closed and looks out: boxes, and
+//! lathes of closed profiles — a glass is one closed surface (outer wall, rim, inner wall,
+//! the top of its base), its cavity open at the top and its walls solid. The bowls are
+//! single open sheets and double-sided.
 //! Handles and spouts are left out: a spout meeting a curved body would be an
 //! interpenetration, which leaves surfaces inside solids that no light reaches.
 //!
