@@ -516,3 +516,108 @@ fn auto_radius_shrinks_as_the_sixth_root_of_the_photons() {
     let crossings = small.landing_density * PI * f64::from(small.radius).powi(2);
     assert!((crossings / small.crossings_per_disc - 1.0).abs() < 1e-4);
 }
+
+/// A pocket between two boxes under a point light: the floor in their 3 cm gap, 3 cm in
+/// from the gap's open end, sees no light directly (the box beside it shadows it), while the
+/// floor 5.5 cm away beyond the end is lit. A disc as large as the photon density allows on
+/// open floor reaches that lit floor through the opening (clipping keeps that direction
+/// free); the point's own radius must shrink into the pocket, and its error bar must cover
+/// what is left, against the path-traced reference at the point.
+#[test]
+fn a_pocket_between_two_boxes_shrinks_its_disc_to_the_reference() {
+    use detp::reference::{ReferenceSettings, DEFAULT_TAIL_LIMIT};
+    let dir = tempfile::tempdir().unwrap();
+    let mut meshes = vec![
+        square("floor", 0.0, 6.0, 0, 1.0),
+        square("ceiling", 1.5, 6.0, 0, -1.0),
+    ];
+    for (x0, x1) in [(-0.2, -0.015), (0.015, 0.2)] {
+        meshes.extend(outward_box(
+            Vec3::new(x0, 0.0, -0.1),
+            Vec3::new(x1, 0.5, 0.1),
+            0,
+        ));
+    }
+    let doc = GltfDocument {
+        meshes,
+        materials: vec![material("white", 0.8)],
+        lights: vec![point_light(Vec3::new(1.0, 0.8, 0.0), 10.0)],
+        ..GltfDocument::default()
+    };
+    let path = write(dir.path(), "pocket.glb", &doc);
+    let scene = load_scene(&path);
+    let bvh = bvh(&scene);
+    let pts = points_at(&scene, &[(Vec3::new(0.0, 0.0, 0.07), Vec3::Y)]);
+    let reference = detp::reference::irradiance(
+        &scene,
+        &bvh,
+        &pts.positions,
+        &pts.normals,
+        &ReferenceSettings {
+            spp: 1 << 18,
+            max_spp: 1 << 18,
+            tail_limit: DEFAULT_TAIL_LIMIT,
+            seed: 5,
+            max_depth: 100,
+        },
+        &|_| {},
+    );
+    let (truth, truth_se) = (
+        reference.irradiance[0].element_sum(),
+        reference.standard_error[0].element_sum(),
+    );
+    assert!(
+        truth > 0.0 && truth_se < 0.02 * truth,
+        "{truth} ± {truth_se}"
+    );
+    let run = |radius| {
+        let options = Options {
+            photons: 8_000_000,
+            radius,
+            ..Options::default()
+        };
+        estimate(&scene, &bvh, &pts, &options, &|_| {}).unwrap()
+    };
+    let per_point = run(Radius::Auto);
+    assert_eq!(
+        per_point.stats["direct"]["shadow_rays"], 1,
+        "one shadow ray, blocked"
+    );
+    let outer = per_point.radius;
+    assert!(
+        outer > 0.08,
+        "the outer disc reaches the lit floor: d = {outer}"
+    );
+    let global = run(Radius::Absolute(outer));
+    let error_bar = |e: &detp::estimate::Estimate| {
+        let stated = e.stated_error()[0].element_sum();
+        (stated * stated + truth_se * truth_se).sqrt()
+    };
+    let (e, d) = (
+        per_point.irradiance[0].element_sum(),
+        per_point.disc_radius[0],
+    );
+    let g = global.irradiance[0].element_sum();
+    // The one radius reads the lit floor, far beyond the standard error it used to claim
+    // alone; its bias estimate now says so.
+    let global_se = global.standard_error[0].element_sum();
+    assert!(
+        g - truth > 0.3 * truth && g - truth > 8.0 * global_se,
+        "the one radius reads the lit floor: {g} ± {global_se} against {truth}"
+    );
+    assert!(
+        (g - truth).abs() <= 2.0 * error_bar(&global),
+        "the one radius's error bar covers its bias: {g} ± {} against {truth}",
+        error_bar(&global)
+    );
+    assert!(d < outer, "the pocket keeps the outer disc: d = {d}");
+    assert!(
+        (e - truth).abs() < 0.5 * (g - truth),
+        "per point: {e} (d = {d}) is not nearer {truth} than the one radius's {g}"
+    );
+    assert!(
+        (e - truth).abs() <= 2.0 * error_bar(&per_point),
+        "per point: {e} (stated error {}, d = {d}) against {truth} ± {truth_se}",
+        per_point.stated_error()[0].element_sum()
+    );
+}

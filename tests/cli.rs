@@ -240,7 +240,7 @@ fn irradiance_methods_write_the_same_csv_and_stats() {
     assert_eq!(rows.len(), 300);
     assert!(rows
         .iter()
-        .all(|r| r.len() == 12 && r.iter().all(|v| v.is_finite())));
+        .all(|r| r.len() == 19 && r.iter().all(|v| v.is_finite())));
 }
 
 #[test]

@@ -4,8 +4,10 @@
 //! and a tree, for d ∈ {0.5, 1, 4, 16} % and Q ∈ {0.3, 0.65, 0.9}, over whole discs and
 //! discs clipped by the geometry; streaming disc-embree equals stored, for all segments
 //! and for the bounced ones only; the whole pipeline gives bit-identical irradiance with
-//! every method, direct light either way and clipping on and off; and the same holds on
-//! random discs and segments (proptest).
+//! every method, direct light either way, clipping on and off and a fixed or a per-point
+//! radius; the crossings' rings (the nested radii d/2ˡ each point's radius is chosen from)
+//! are the same bits in every method too; and the same holds on random discs and segments
+//! (proptest).
 
 mod common;
 
@@ -27,8 +29,8 @@ fn settings(scene: &Scene, q: f32) -> MethodSettings {
     }
 }
 
-/// Every method against `raw`, over whole discs and clipped ones; the sphere cache at
-/// each Q.
+/// Every method against `raw`, over whole discs and clipped ones, with one ring and with
+/// the per-point radius's nested rings; the sphere cache at each Q.
 fn check_all_methods(
     name: &str,
     scene: &Scene,
@@ -44,6 +46,18 @@ fn check_all_methods(
         cut < wholes,
         "{name}: clipping removed no crossing ({cut} of {wholes})"
     );
+    let levels = detp::estimate::AUTO_LEVELS;
+    for (what, support) in [("whole", whole), ("clipped", clipped)] {
+        let nested = support.with_levels(discs, levels);
+        let name = format!("{name} {what}, {levels} rings");
+        assert_eq!(check_methods_with(&name, scene, rays, discs, &nested), {
+            if what == "whole" {
+                wholes
+            } else {
+                cut
+            }
+        });
+    }
 }
 
 /// Every method against `raw` over `support`; returns raw's crossing count.
@@ -98,6 +112,18 @@ fn check_methods_with(
             got.power == oracle.power,
             "{name} {method}: irradiance differs from raw"
         );
+        if support.levels() > 1 {
+            // The rings split the crossings: the innermost holds some, not all.
+            let inner: f64 = got
+                .power
+                .iter()
+                .skip(support.levels() - 1)
+                .step_by(support.levels())
+                .map(|p| p.x)
+                .sum();
+            let all: f64 = got.total_power().iter().map(|p| p.x).sum();
+            assert!(inner < all, "{name} {method}: the rings hold nothing apart");
+        }
         assert!(
             got.tests <= oracle.tests,
             "{name} {method}: more tests than raw"
@@ -227,29 +253,38 @@ fn the_pipeline_gives_the_same_irradiance_with_every_method_in_every_mode() {
     let scene = load_scene(&cornell_path());
     let bvh = bvh(&scene);
     let pts = points::samples(&scene, 300, 9);
-    for direct in [DirectMode::ShadowRays, DirectMode::Detp] {
-        for clip_sectors in [0, 32] {
-            let run = |method| {
-                let options = Options {
-                    method: MethodChoice::Fixed(method),
-                    photons: 20_000,
-                    radius: points::Radius::Relative(0.02),
-                    direct,
-                    clip_sectors,
-                    ..Options::default()
-                };
-                estimate(&scene, &bvh, &pts, &options, &|_| {}).unwrap()
+    let radii = [points::Radius::Relative(0.02), points::Radius::Auto];
+    for (direct, clip_sectors, radius) in [DirectMode::ShadowRays, DirectMode::Detp]
+        .into_iter()
+        .flat_map(|d| [0, 32].map(|k| (d, k)))
+        .flat_map(|(d, k)| radii.map(|r| (d, k, r)))
+    {
+        let run = |method| {
+            let options = Options {
+                method: MethodChoice::Fixed(method),
+                photons: 40_000,
+                radius,
+                direct,
+                clip_sectors,
+                ..Options::default()
             };
-            let oracle = run(Method::Raw);
-            assert!(oracle.irradiance.iter().any(|e| e.x > 0.0));
-            for method in [Method::SphereCache, Method::DiscEmbree, Method::DiscOctree] {
-                let got = run(method);
-                assert!(
-                    got.irradiance == oracle.irradiance
-                        && got.standard_error == oracle.standard_error,
-                    "{method}, direct {direct}, {clip_sectors} sectors: differs from raw"
-                );
-            }
+            estimate(&scene, &bvh, &pts, &options, &|_| {}).unwrap()
+        };
+        let oracle = run(Method::Raw);
+        assert!(oracle.irradiance.iter().any(|e| e.x > 0.0));
+        assert!(oracle
+            .bias
+            .iter()
+            .all(|b| b.is_finite() && b.min_element() >= 0.0));
+        for method in [Method::SphereCache, Method::DiscEmbree, Method::DiscOctree] {
+            let got = run(method);
+            assert!(
+                got.irradiance == oracle.irradiance
+                    && got.standard_error == oracle.standard_error
+                    && got.bias == oracle.bias
+                    && got.disc_radius == oracle.disc_radius,
+                "{method}, direct {direct}, {clip_sectors} sectors, radius {radius}: differs from raw"
+            );
         }
     }
 }

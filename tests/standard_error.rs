@@ -148,10 +148,11 @@ fn target_error_stops_early_and_reports_what_it_reached() {
         assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
         serde_json::from_slice::<serde_json::Value>(&std::fs::read(&stats).unwrap()).unwrap()
     };
-    let loose = run("10%");
+    // The target is on the error bar, the standard error and the bias estimate together.
+    let loose = run("30%");
     let used = loose["photons_used"].as_f64().unwrap();
     assert!(used < 4e6, "a loose target stops early: {used}");
-    assert!(loose["p95_relative_standard_error"].as_f64().unwrap() <= 0.10);
+    assert!(loose["p95_relative_stated_error"].as_f64().unwrap() <= 0.30);
     let strict = run("0.1%");
     assert_eq!(
         strict["photons_used"].as_f64().unwrap(),
@@ -159,7 +160,7 @@ fn target_error_stops_early_and_reports_what_it_reached() {
         "an unreachable target uses every photon"
     );
     assert!(
-        strict["p95_relative_standard_error"].as_f64().unwrap() > 0.001,
+        strict["p95_relative_stated_error"].as_f64().unwrap() > 0.001,
         "and reports the error it did reach"
     );
 }

@@ -101,8 +101,9 @@ enum Command {
         load: LoadFlags,
     },
     /// Irradiance at points by DETP (or the photon map), written as CSV
-    /// (x,y,z,nx,ny,nz,E_r,E_g,E_b and standard errors, W/m², linear RGB) and, for
-    /// vertices, as the lit scene in glTF.
+    /// (x,y,z,nx,ny,nz,E_r,E_g,E_b with standard errors, bias estimates, error bars and
+    /// each point's disc radius; W/m², linear RGB) and, for vertices, as the lit scene in
+    /// glTF.
     Irradiance(IrradianceFlags),
     /// Path-traced irradiance at points with a standard error per point: the independent
     /// reference. CSV: x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b (W/m²), then the tail
@@ -321,7 +322,11 @@ struct IrradianceFlags {
     #[command(flatten)]
     estimation: EstimationFlags,
     /// Output file, by extension (repeat for several; each written atomically):
-    /// .csv — x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b (W/m²);
+    /// .csv — x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b,bias_r,bias_g,bias_b,err_r,err_g,
+    /// err_b,d_m: irradiance E (W/m²), its statistical standard error se, the estimated
+    /// bias left at the point's disc radius (NaN for the peers, which estimate none), the
+    /// error bar err = √(se² + bias²) (about 95 % of points lie within 2·err of the truth,
+    /// as measured on the test scenes), and the disc radius d_m the point used (m);
     /// .glb or .gltf — the scene with per-vertex irradiance _IRRADIANCE (W/m²) and
     /// COLOR_0 = (Le + albedo·E/π) × exposure, clipped to 1 (needs --vertices).
     #[arg(long, value_name = "FILE", required = true)]
@@ -421,10 +426,12 @@ struct EstimationFlags {
     /// Photons to trace (ignored with --rays).
     #[arg(long, default_value = "1e5", value_parser = parse_count)]
     photons: u64,
-    /// Disc radius d (also the landing estimator's): metres (0.01), a percentage of the
-    /// scene's bounding-box diagonal (1%), or auto: from the photon density, for about
-    /// 800·(N/10⁶)^(2/3) crossings per disc, so d shrinks as N^(-1/6) and the error keeps
-    /// falling with more photons.
+    /// Disc radius d (also the landing estimator's): metres (0.01) or a percentage of the
+    /// scene's bounding-box diagonal (1%) for the paper's one disc at every point (its
+    /// half, d/2, only estimates its bias); or auto: a radius for each point, at most d
+    /// from the photon density (about 800·(N/10⁶)^(2/3) crossings per disc, so d shrinks
+    /// as N^(-1/6)), and down to d/32 where the point's own crossings show bias (a pocket
+    /// between objects, a shadow's edge), chosen from the batches' paired differences.
     #[arg(long, default_value = "auto")]
     radius: detp::detp::points::Radius,
     /// Direct light: shadow-rays (exact for point, spot and directional lights and --sun,
@@ -468,7 +475,8 @@ struct EstimationFlags {
     #[arg(long, value_name = "FILE")]
     rays: Option<PathBuf>,
     /// Adaptive stopping: trace the photons in 16 interleaved batches and stop once the
-    /// 95th-percentile relative standard error over the points is below this (2% or 0.02);
+    /// 95th-percentile relative error bar (√(se² + bias²), the CSV's err) over the points
+    /// is below this (2% or 0.02);
     /// --photons is then the most that may be traced. The stats record the error reached
     /// and the photons used.
     #[arg(long, value_name = "ERROR", value_parser = parse_fraction)]

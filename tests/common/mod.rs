@@ -30,14 +30,16 @@ pub fn detp_ok(args: &[&str]) -> Output {
     out
 }
 
-/// Rows of a `detp irradiance` CSV (`x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b`), its
-/// header checked.
+/// Rows of a `detp irradiance` CSV (`x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b`, then
+/// `bias_r,bias_g,bias_b,err_r,err_g,err_b,d_m`), its header checked.
 pub fn irradiance_rows(path: &Path) -> Vec<Vec<f64>> {
     let text = std::fs::read_to_string(path).expect("irradiance CSV written");
     let mut lines = text.lines();
     assert_eq!(
         lines.next(),
-        Some("x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b"),
+        Some(
+            "x,y,z,nx,ny,nz,E_r,E_g,E_b,se_r,se_g,se_b,bias_r,bias_g,bias_b,err_r,err_g,err_b,d_m"
+        ),
         "{}",
         path.display()
     );
