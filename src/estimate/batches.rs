@@ -39,6 +39,7 @@ impl BatchRun {
             self.sums.done() >= 4 && {
                 let estimates = combine(
                     &self.sums,
+                    self.counts.crossings,
                     plan.support.areas(),
                     plan.rule,
                     plan.direct.as_ref(),

@@ -12,15 +12,31 @@ use crate::detp::{IndexReport, Method};
 use glam::DVec3;
 use serde_json::json;
 
-/// Each point's estimate from the batches done so far (areas per point and level), with
-/// the direct light added to the irradiance and its standard error.
+/// Each point's estimate from the batches done so far (areas per point and level; the
+/// batches' `crossings` in all), with the direct light added to the irradiance and its
+/// standard error.
 pub(super) fn combine(
     sums: &BatchSums,
+    crossings: u64,
     areas: &[f64],
     rule: RadiusRule,
     direct: Option<&DirectLight>,
 ) -> PointEstimates {
-    let mut estimates = choose(&sums.sums, sums.batches, areas, sums.levels, rule);
+    // Summed in batch and point order: the same bits from whole runs and merged shards.
+    let total: DVec3 = sums.sums.iter().flatten().copied().sum();
+    let crossing_power = if crossings > 0 {
+        total / crossings as f64
+    } else {
+        DVec3::ZERO
+    };
+    let mut estimates = choose(
+        &sums.sums,
+        sums.batches,
+        areas,
+        sums.levels,
+        rule,
+        crossing_power,
+    );
     add_direct(
         direct,
         &mut estimates.irradiance,
@@ -41,7 +57,16 @@ pub fn finish(parts: &[Partial]) -> Result<Estimate, EstimateError> {
     };
     let shared = first.shared.as_ref().expect("found with shared data");
     let sums = batches_in_order(parts, first)?;
-    let mut estimates = combine(&sums, &shared.areas, first.rule, shared.direct.as_ref());
+    // The crossings of the batches combined (all of them, or the prefix a target error
+    // kept, which only a whole run has).
+    let crossings = parts.iter().map(|p| p.counts.crossings).sum();
+    let mut estimates = combine(
+        &sums,
+        crossings,
+        &shared.areas,
+        first.rule,
+        shared.direct.as_ref(),
+    );
     if first.points == 0 {
         estimates = PointEstimates::default();
     }

@@ -25,8 +25,11 @@
 //! bias²) left 7–8 % of points beyond two stated errors on the Cornell box and the room,
 //! where bias the test cannot see (below its noise) and the batches' rough standard error
 //! add up; with it, 4–5 % (docs/methods.md, "A radius for each point"). Where no smaller
-//! level is trusted, the next larger one gives it the same way. With one level (the
-//! landing peer) nothing is estimated: NaN.
+//! level is trusted, the next larger one gives it the same way; a point whose rule left
+//! the larger level takes the larger of the two readings, since its irradiance varies on
+//! its own disc's scale (a slot's rim, a pocket's edge), where the smooth model's reading
+//! from below alone claimed too little. With one level (the landing peer) nothing is
+//! estimated: NaN.
 
 use crate::detp::clip::level_squared;
 use glam::DVec3;
@@ -90,17 +93,25 @@ pub fn stated_error(standard_error: &[DVec3], bias: &[DVec3]) -> Vec<DVec3> {
 /// The estimates of `points` points from the ring sums of the batches done (`sums[b]`:
 /// per point its `levels` ring sums, W), of a run of `batches` batches, with the support
 /// areas per point and level (m²).
+///
+/// `crossing_power` is the mean power one crossing carries (W, RGB): no point's standard
+/// error is taken below what one crossing more or less would move its estimate, so that a
+/// disc that saw no crossing (or a handful, all alike) does not claim an exact 0.
 pub fn choose(
     sums: &[Vec<DVec3>],
     batches: usize,
     areas: &[f64],
     levels: usize,
     rule: RadiusRule,
+    crossing_power: DVec3,
 ) -> PointEstimates {
     let points = areas.len() / levels.max(1);
     let per_point: Vec<(DVec3, DVec3, DVec3, u8)> = (0..points)
         .into_par_iter()
-        .map(|p| point(sums, batches, &areas[p * levels..(p + 1) * levels], p, rule))
+        .map(|p| {
+            let own = &areas[p * levels..(p + 1) * levels];
+            point(sums, batches, own, p, rule, crossing_power)
+        })
         .collect();
     let mut out = PointEstimates::default();
     for (e, se, bias, level) in per_point {
@@ -129,6 +140,7 @@ fn point(
     areas: &[f64],
     p: usize,
     rule: RadiusRule,
+    crossing_power: DVec3,
 ) -> (DVec3, DVec3, DVec3, u8) {
     let levels = areas.len();
     let k = sums.len();
@@ -176,19 +188,24 @@ fn point(
             })
             .unwrap_or(0),
     };
-    let (e, se) = stats[chosen];
-    let neighbour = (chosen + 1..levels)
-        .find(|&m| trusted[m])
-        .or_else(|| chosen.checked_sub(1));
-    let bias = match neighbour {
-        None if levels == 1 => DVec3::NAN,
-        None => DVec3::ZERO,
-        Some(m) => {
-            let (d, _) = paired(chosen, m);
-            let (own, other) = (level_squared(1.0, chosen), level_squared(1.0, m));
-            let factor = f64::from(own) / (f64::from(own) - f64::from(other)).abs();
-            d.abs() * factor
-        }
+    let (e, spread) = stats[chosen];
+    let one_crossing = crossing_power * (batches as f64 / (areas[chosen] * k as f64));
+    let se = spread.max(one_crossing);
+    // Richardson from level m: the d² term's share of the chosen level's difference to it.
+    let richardson = |m: usize| {
+        let (d, _) = paired(chosen, m);
+        let (own, other) = (level_squared(1.0, chosen), level_squared(1.0, m));
+        d.abs() * (f64::from(own) / (f64::from(own) - f64::from(other)).abs())
+    };
+    let smaller = (chosen + 1..levels).find(|&m| trusted[m]);
+    let bias = match (smaller, chosen.checked_sub(1)) {
+        _ if levels == 1 => DVec3::NAN,
+        (None, None) => DVec3::ZERO,
+        (Some(m), None) => richardson(m),
+        (None, Some(larger)) => richardson(larger),
+        // A point that left a larger disc varies on its disc's own scale: its bias is
+        // bounded by what both neighbours say.
+        (Some(m), Some(larger)) => richardson(m).max(richardson(larger)),
     };
     (e, se, bias, chosen as u8)
 }
@@ -240,7 +257,7 @@ mod tests {
     fn a_smooth_point_keeps_the_largest_disc_and_its_bias_is_small() {
         let a = areas(5);
         let sums = sums_for(&[2.0; 5], &a, BATCHES, wiggle(0.01));
-        let got = choose(&sums, BATCHES, &a, 5, RadiusRule::PerPoint);
+        let got = choose(&sums, BATCHES, &a, 5, RadiusRule::PerPoint, DVec3::ZERO);
         assert_eq!(got.level, vec![0]);
         assert!((got.irradiance[0].x - 2.0).abs() < 0.02);
         assert!(got.bias[0].x < 0.05, "{}", got.bias[0]);
@@ -253,12 +270,12 @@ mod tests {
         let a = areas(5);
         let profile = [4.0, 2.5, 1.0, 1.0, 1.0];
         let sums = sums_for(&profile, &a, BATCHES, wiggle(0.002));
-        let got = choose(&sums, BATCHES, &a, 5, RadiusRule::PerPoint);
+        let got = choose(&sums, BATCHES, &a, 5, RadiusRule::PerPoint, DVec3::ZERO);
         assert_eq!(got.level, vec![2]);
         assert!((got.irradiance[0].x - 1.0).abs() < 0.01);
         // The fixed rule keeps the paper's disc and says how far off it is: Richardson
         // from level 1, (4 − 2.5)·4/3 = 2.
-        let fixed = choose(&sums, BATCHES, &a, 5, RadiusRule::Fixed);
+        let fixed = choose(&sums, BATCHES, &a, 5, RadiusRule::Fixed, DVec3::ZERO);
         assert_eq!(fixed.level, vec![0]);
         assert!((fixed.bias[0].x - 2.0).abs() < 0.05, "{}", fixed.bias[0]);
         assert!((fixed.stated_error()[0].x - 2.0).abs() < 0.06);
@@ -271,7 +288,7 @@ mod tests {
         let c = 0.4;
         let profile: Vec<f64> = (0..4).map(|l| 1.0 + c * a[l]).collect();
         let sums = sums_for(&profile, &a, BATCHES, |_, _| 0.0);
-        let fixed = choose(&sums, BATCHES, &a, 4, RadiusRule::Fixed);
+        let fixed = choose(&sums, BATCHES, &a, 4, RadiusRule::Fixed, DVec3::ZERO);
         assert!((fixed.bias[0].x - c).abs() < 1e-9, "{}", fixed.bias[0]);
     }
 
@@ -288,7 +305,7 @@ mod tests {
                 DVec3::ZERO
             };
         }
-        let got = choose(&sums, BATCHES, &a, 3, RadiusRule::PerPoint);
+        let got = choose(&sums, BATCHES, &a, 3, RadiusRule::PerPoint, DVec3::ZERO);
         assert_eq!(got.level, vec![0]);
     }
 
@@ -297,17 +314,33 @@ mod tests {
         // Batch sums b for b = 0..3 over area 1 in a run of 16 batches: estimates 16·b,
         // mean 24, sample sd 16·√(5/3), se sd/2.
         let sums: Vec<Vec<DVec3>> = (0..4).map(|b| vec![DVec3::splat(f64::from(b))]).collect();
-        let got = choose(&sums, BATCHES, &[1.0], 1, RadiusRule::PerPoint);
+        let got = choose(&sums, BATCHES, &[1.0], 1, RadiusRule::PerPoint, DVec3::ZERO);
         assert!((got.irradiance[0].x - 24.0).abs() < 1e-9);
         let sd = 16.0 * (5.0f64 / 3.0).sqrt();
         assert!((got.standard_error[0].x - sd / 2.0).abs() < 1e-9);
     }
 
     #[test]
+    fn a_disc_that_saw_nothing_claims_one_crossings_worth() {
+        // No crossing in any batch: E = 0, and its standard error is what one crossing of
+        // the run's mean power would add, p̄·B/(A·k) = 0.5·16/(0.25·16).
+        let a = [0.25];
+        let sums = vec![vec![DVec3::ZERO]; BATCHES];
+        let got = choose(&sums, BATCHES, &a, 1, RadiusRule::Fixed, DVec3::splat(0.5));
+        assert_eq!(got.irradiance[0], DVec3::ZERO);
+        assert_eq!(got.standard_error[0], DVec3::splat(2.0));
+        // A disc with plenty of crossings keeps its spread.
+        let sums = sums_for(&[3.0], &a, BATCHES, wiggle(0.1));
+        let plain = choose(&sums, BATCHES, &a, 1, RadiusRule::Fixed, DVec3::ZERO);
+        let floored = choose(&sums, BATCHES, &a, 1, RadiusRule::Fixed, DVec3::splat(1e-3));
+        assert_eq!(plain.standard_error, floored.standard_error);
+    }
+
+    #[test]
     fn one_level_estimates_no_bias() {
         let a = areas(1);
         let sums = sums_for(&[3.0], &a, BATCHES, wiggle(0.1));
-        let got = choose(&sums, BATCHES, &a, 1, RadiusRule::PerPoint);
+        let got = choose(&sums, BATCHES, &a, 1, RadiusRule::PerPoint, DVec3::ZERO);
         assert!(got.bias[0].is_nan());
         assert_eq!(got.stated_error(), got.standard_error);
     }
