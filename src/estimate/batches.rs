@@ -39,7 +39,7 @@ impl BatchRun {
             self.sums.done() >= 4 && {
                 let estimates = combine(
                     &self.sums,
-                    self.counts.crossings,
+                    plan.photon_power,
                     plan.support.areas(),
                     plan.rule,
                     plan.direct.as_ref(),
@@ -235,6 +235,7 @@ fn into_partial(
         radius: plan.radius,
         levels: plan.levels,
         rule: plan.rule,
+        photon_power: plan.photon_power,
         streamed: plan.stream,
         from_ray_file: plan.file_rays.is_some(),
         notes: plan.notes,

@@ -12,30 +12,23 @@ use crate::detp::{IndexReport, Method};
 use glam::DVec3;
 use serde_json::json;
 
-/// Each point's estimate from the batches done so far (areas per point and level; the
-/// batches' `crossings` in all), with the direct light added to the irradiance and its
-/// standard error.
+/// Each point's estimate from the batches done so far (areas per point and level; each
+/// photon's emitted power `photon_power`, W), with the direct light added to the
+/// irradiance and its standard error.
 pub(super) fn combine(
     sums: &BatchSums,
-    crossings: u64,
+    photon_power: DVec3,
     areas: &[f64],
     rule: RadiusRule,
     direct: Option<&DirectLight>,
 ) -> PointEstimates {
-    // Summed in batch and point order: the same bits from whole runs and merged shards.
-    let total: DVec3 = sums.sums.iter().flatten().copied().sum();
-    let crossing_power = if crossings > 0 {
-        total / crossings as f64
-    } else {
-        DVec3::ZERO
-    };
     let mut estimates = choose(
         &sums.sums,
         sums.batches,
         areas,
         sums.levels,
         rule,
-        crossing_power,
+        photon_power,
     );
     add_direct(
         direct,
@@ -57,12 +50,9 @@ pub fn finish(parts: &[Partial]) -> Result<Estimate, EstimateError> {
     };
     let shared = first.shared.as_ref().expect("found with shared data");
     let sums = batches_in_order(parts, first)?;
-    // The crossings of the batches combined (all of them, or the prefix a target error
-    // kept, which only a whole run has).
-    let crossings = parts.iter().map(|p| p.counts.crossings).sum();
     let mut estimates = combine(
         &sums,
-        crossings,
+        first.photon_power,
         &shared.areas,
         first.rule,
         shared.direct.as_ref(),

@@ -139,6 +139,8 @@ pub struct Partial {
     /// Nested radii d/2ˡ each disc counts its crossings at.
     pub levels: usize,
     pub rule: RadiusRule,
+    /// Each photon's emitted power (W, RGB).
+    pub photon_power: DVec3,
     pub streamed: bool,
     pub from_ray_file: bool,
     pub notes: Vec<String>,
@@ -236,6 +238,7 @@ pub fn write_partial_file(
         "photons": part.photons,
         "method": part.method.name(),
         "radius_m": part.radius,
+        "photon_power_w": part.photon_power.to_array(),
         "streamed": part.streamed,
         "from_ray_file": part.from_ray_file,
         "notes": part.notes,
@@ -443,6 +446,9 @@ pub fn read_partial_file(path: &Path) -> Result<PartialFile, PartialFileError> {
         method,
         radius: d["radius_m"].as_f64().ok_or_else(|| bad("radius_m"))? as f32,
         levels,
+        photon_power: serde_json::from_value::<[f64; 3]>(d["photon_power_w"].clone())
+            .map(DVec3::from_array)
+            .map_err(|_| bad("photon_power_w"))?,
         rule: if flags & 4 != 0 {
             RadiusRule::PerPoint
         } else {

@@ -22,6 +22,7 @@ use crate::photon::{
     read_ray_file, trace_subset, PhotonSubset, RaySet, TraceSettings, Tracer, BYTES_PER_SEGMENT,
 };
 use crate::scene::Scene;
+use glam::DVec3;
 use serde_json::json;
 
 type Stats = serde_json::Map<String, serde_json::Value>;
@@ -136,6 +137,9 @@ pub(super) struct Plan<'a> {
     /// Nested radii d/2ˡ each disc counts its crossings at.
     pub levels: usize,
     pub rule: RadiusRule,
+    /// Each photon's emitted power (W, RGB): the most one crossing can carry before it
+    /// bounces, the floor of every point's standard error ([`super::radius::choose`]).
+    pub photon_power: DVec3,
     pub method: Method,
     pub stream: bool,
     pub discs: Vec<Disc>,
@@ -508,9 +512,16 @@ pub(super) fn plan<'a>(
     stats.insert("direct_light".into(), json!(options.direct.to_string()));
     stats.insert("counted_from_bounce".into(), json!(depth_from));
     stats.insert("radius_levels".into(), json!(levels));
+    // No photons, no DETP term to put a floor under (the direct light alone).
+    let photon_power = if source.photons == 0 {
+        DVec3::ZERO
+    } else {
+        tracer.emitters().total_power().as_dvec3() / source.photons as f64
+    };
     Ok(Plan {
         tracer,
         settings,
+        photon_power,
         file_rays: source.file_rays,
         photons: source.photons,
         depth_from,

@@ -94,9 +94,11 @@ pub fn stated_error(standard_error: &[DVec3], bias: &[DVec3]) -> Vec<DVec3> {
 /// per point its `levels` ring sums, W), of a run of `batches` batches, with the support
 /// areas per point and level (m²).
 ///
-/// `crossing_power` is the mean power one crossing carries (W, RGB): no point's standard
-/// error is taken below what one crossing more or less would move its estimate, so that a
-/// disc that saw no crossing (or a handful, all alike) does not claim an exact 0.
+/// `crossing_power` is the power one crossing carries at most before bouncing (each
+/// photon's emitted power, W, RGB): no point's standard error is taken below what one such
+/// crossing more or less would move its estimate, so that a disc that saw no crossing (or
+/// a handful, all alike) does not claim an exact 0. It is a property of the run, not of
+/// the other points, so a point's estimate does not depend on which points run with it.
 pub fn choose(
     sums: &[Vec<DVec3>],
     batches: usize,
