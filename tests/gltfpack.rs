@@ -11,40 +11,8 @@
 
 mod common;
 
-use common::{cornell_path, detp_ok};
+use common::{cornell_path, detp_ok, gltfpack, gltfpack_available};
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
-fn gltfpack_available() -> bool {
-    let found = Command::new("gltfpack").arg("-h").output().is_ok_and(|o| {
-        String::from_utf8_lossy(&o.stdout).contains("gltfpack")
-            || String::from_utf8_lossy(&o.stderr).contains("gltfpack")
-    });
-    if !found {
-        assert!(
-            std::env::var("DETP_REQUIRE_GLTFPACK").as_deref() != Ok("1"),
-            "gltfpack is not on PATH, and DETP_REQUIRE_GLTFPACK=1 requires it"
-        );
-        eprintln!("SKIPPED: gltfpack is not on PATH (set DETP_REQUIRE_GLTFPACK=1 to require it)");
-    }
-    found
-}
-
-fn gltfpack(input: &Path, output: &Path, extra: &[&str]) {
-    let run = Command::new("gltfpack")
-        .args(extra)
-        .arg("-i")
-        .arg(input)
-        .arg("-o")
-        .arg(output)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "gltfpack {extra:?} failed: {}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-}
 
 fn irradiance(scene: &Path, points: &Path, out: &Path) -> Vec<Vec<f64>> {
     detp_ok(&[

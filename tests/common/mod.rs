@@ -187,3 +187,37 @@ pub fn black_plane_scene(dir: &Path, height: f32, intensity: f32) -> PathBuf {
     };
     write(dir, "plane.gltf", &doc)
 }
+
+/// Whether Debian's gltfpack is on PATH; without it a test says so and passes, unless
+/// DETP_REQUIRE_GLTFPACK=1 (as in CI), when it fails.
+pub fn gltfpack_available() -> bool {
+    let found = Command::new("gltfpack").arg("-h").output().is_ok_and(|o| {
+        String::from_utf8_lossy(&o.stdout).contains("gltfpack")
+            || String::from_utf8_lossy(&o.stderr).contains("gltfpack")
+    });
+    if !found {
+        assert!(
+            std::env::var("DETP_REQUIRE_GLTFPACK").as_deref() != Ok("1"),
+            "gltfpack is not on PATH, and DETP_REQUIRE_GLTFPACK=1 requires it"
+        );
+        eprintln!("SKIPPED: gltfpack is not on PATH (set DETP_REQUIRE_GLTFPACK=1 to require it)");
+    }
+    found
+}
+
+/// Runs gltfpack on `input` into `output` with `extra` flags, which must succeed.
+pub fn gltfpack(input: &Path, output: &Path, extra: &[&str]) {
+    let run = Command::new("gltfpack")
+        .args(extra)
+        .arg("-i")
+        .arg(input)
+        .arg("-o")
+        .arg(output)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "gltfpack {extra:?} failed: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+}
