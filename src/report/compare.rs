@@ -127,13 +127,38 @@ pub struct ErrorMetrics {
     /// resolved by the reference.
     pub reference_noise: f64,
     pub points: usize,
+    /// The share of points whose |e − r| is within two of their stated error bar and the
+    /// reference's standard error together, √(err² + se_ref²) (RGB sums, each summed as if
+    /// fully correlated): how far the estimator's error bars can be trusted.
+    pub within_two_errors: f64,
+    /// The largest |e − r| / √(err² + se_ref²) over the points (∞ where an estimator
+    /// claims no error at all and is wrong).
+    pub largest_error_ratio: f64,
 }
 
 fn mean(v: DVec3) -> f64 {
     (v.x + v.y + v.z) / 3.0
 }
 
-pub fn error_metrics(estimate: &[DVec3], reference: &ReferenceResult) -> ErrorMetrics {
+/// The metrics of `estimate` (with its error bars `stated`, W/m² per point) against
+/// `reference`.
+pub fn error_metrics(
+    estimate: &[DVec3],
+    stated: &[DVec3],
+    reference: &ReferenceResult,
+) -> ErrorMetrics {
+    let (mut within, mut largest) = (0usize, 0.0f64);
+    for ((e, s), (r, se)) in estimate
+        .iter()
+        .zip(stated)
+        .zip(reference.irradiance.iter().zip(&reference.standard_error))
+    {
+        let miss = (e.element_sum() - r.element_sum()).abs();
+        let bar = s.element_sum().hypot(se.element_sum());
+        let ratio = if miss == 0.0 { 0.0 } else { miss / bar };
+        within += usize::from(ratio <= 2.0);
+        largest = largest.max(ratio);
+    }
     let (mut squared_error, mut squared_reference, mut squared_noise) = (0.0, 0.0, 0.0);
     for ((e, r), se) in estimate
         .iter()
@@ -176,6 +201,8 @@ pub fn error_metrics(estimate: &[DVec3], reference: &ReferenceResult) -> ErrorMe
         mean_bias: bias,
         p95,
         reference_noise: (squared_noise / squared_reference).sqrt(),
+        within_two_errors: within as f64 / estimate.len().max(1) as f64,
+        largest_error_ratio: largest,
         points: rows.len(),
     }
 }
@@ -324,7 +351,7 @@ pub fn run(
             seconds,
             direct_seconds,
             memory_bytes: memory as u64,
-            error: error_metrics(&e.irradiance, reference),
+            error: error_metrics(&e.irradiance, &e.stated_error(), reference),
             auto_choice: e.stats["method_auto"].as_str().and_then(|m| m.parse().ok()),
         });
         row_options.push(options);
@@ -404,7 +431,7 @@ pub fn run(
             seconds: start.elapsed().as_secs_f64(),
             direct_seconds: 0.0,
             memory_bytes: 0,
-            error: error_metrics(&traced.irradiance, reference),
+            error: error_metrics(&traced.irradiance, &traced.standard_error, reference),
             auto_choice: None,
         });
         progress();
@@ -716,10 +743,10 @@ pub fn plot_rows(rows: &[CompareRow]) -> Vec<crate::output::plot::PlotRow> {
 
 /// The sweep as CSV.
 pub fn csv(rows: &[CompareRow]) -> String {
-    let mut out = String::from("estimator,by_auto,photons,spp,radius_setting,radius_m,r,q,k_setting,k,seconds,direct_seconds,memory_bytes,weighted_rmse,relative_rmse,mean_bias,p95_relative_error,reference_noise,points,auto_choice\n");
+    let mut out = String::from("estimator,by_auto,photons,spp,radius_setting,radius_m,r,q,k_setting,k,seconds,direct_seconds,memory_bytes,weighted_rmse,relative_rmse,mean_bias,p95_relative_error,reference_noise,points,auto_choice,within_two_errors,largest_error_ratio\n");
     for r in rows {
         out.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             r.estimator,
             r.by_auto,
             r.photons,
@@ -739,7 +766,9 @@ pub fn csv(rows: &[CompareRow]) -> String {
             r.error.p95,
             r.error.reference_noise,
             r.error.points,
-            r.auto_choice.map_or("", Method::name)
+            r.auto_choice.map_or("", Method::name),
+            r.error.within_two_errors,
+            r.error.largest_error_ratio
         ));
     }
     out
@@ -880,7 +909,16 @@ mod tests {
         };
         // RGB sums: reference 3, 9, 0; estimate 3.3, 9, 0.6.
         let estimate = [DVec3::splat(1.1), DVec3::splat(3.0), DVec3::splat(0.2)];
-        let m = error_metrics(&estimate, &reference);
+        // Error bars (sums) 0.3, 0.03, 0.15: the first point lies at 0.3/√(0.09 + 0.0009),
+        // within 2; the second exactly on the reference; the third 0.6/0.15 = 4 off.
+        let stated = [DVec3::splat(0.1), DVec3::splat(0.01), DVec3::splat(0.05)];
+        let m = error_metrics(&estimate, &stated, &reference);
+        assert!((m.within_two_errors - 2.0 / 3.0).abs() < 1e-12);
+        assert!(
+            (m.largest_error_ratio - 4.0).abs() < 1e-12,
+            "{}",
+            m.largest_error_ratio
+        );
         let want = ((0.3f64 * 0.3 + 0.6 * 0.6) / (9.0 + 81.0)).sqrt();
         assert!(
             (m.weighted_rmse - want).abs() < 1e-12,
