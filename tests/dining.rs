@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{bvh, detp, detp_ok, load_scene};
+use common::{assert_camera_sees, bvh, detp, detp_ok, load_scene};
 use detp::embree::TriangleScene;
 use detp::estimate::direct::{direct_irradiance, DirectSamples};
 use detp::generate::dining::{
@@ -13,7 +13,7 @@ use detp::generate::dining::{
     TABLE_POCKET, TABLE_TOP, TEA_TIN,
 };
 use detp::photon::{trace_photons, TraceSettings, Tracer};
-use detp::scene::{Projection, Scene};
+use detp::scene::Scene;
 use glam::{DVec3, Vec3};
 use std::f32::consts::PI;
 use std::path::{Path, PathBuf};
@@ -264,16 +264,6 @@ fn the_pockets_see_no_light_and_the_open_table_top_sees_every_light() {
 #[test]
 fn the_camera_sees_the_table_and_the_shelf() {
     let (scene, bvh) = dining();
-    assert_eq!(scene.cameras.len(), 1);
-    let camera = &scene.cameras[0];
-    let Projection::Perspective { yfov, aspect } = camera.projection else {
-        panic!("a perspective camera");
-    };
-    let aspect = aspect.expect("an aspect ratio");
-    let forward = camera.forward.normalize();
-    let right = forward.cross(camera.up).normalize();
-    let up = right.cross(forward);
-    let half_height = (0.5 * yfov).tan();
     let corner = |x: f32, z: f32| Vec3::new(x, TABLE_TOP.max.y, z);
     let targets = [
         ("open table top", TABLE_OPEN),
@@ -285,26 +275,7 @@ fn the_camera_sees_the_table_and_the_shelf() {
         ("kettle's knob", Vec3::new(4.15, 0.965, 3.0)),
         ("a shelf board's front", Vec3::new(1.2, 1.51, 0.32)),
     ];
-    for (name, target) in targets {
-        let p = in_frame(&scene, target);
-        let to = p - camera.position;
-        let depth = to.dot(forward);
-        assert!(depth > 0.0, "{name} is behind the camera");
-        let (x, y) = (to.dot(right) / depth, to.dot(up) / depth);
-        assert!(
-            y.abs() < half_height && x.abs() < half_height * aspect,
-            "{name} is outside the picture ({x}, {y})"
-        );
-        let hit = bvh
-            .intersect(camera.position, to.normalize(), 0.0, f32::INFINITY)
-            .unwrap();
-        assert!(
-            (hit.t - to.length()).abs() < 1e-4,
-            "{name} is hidden: {} m along, {} m away",
-            hit.t,
-            to.length()
-        );
-    }
+    assert_camera_sees(&scene, &bvh, &targets);
 }
 
 #[test]

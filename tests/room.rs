@@ -4,11 +4,11 @@
 
 mod common;
 
-use common::{bvh, detp, detp_ok, load_scene};
+use common::{assert_camera_sees, bvh, detp, detp_ok, load_scene};
 use detp::embree::TriangleScene;
 use detp::generate::room::{Block, CABINETS, SHELVES, TABLE_TOP};
 use detp::photon::{trace_photons, TraceSettings, Tracer};
-use detp::scene::{Projection, Scene};
+use detp::scene::Scene;
 use glam::Vec3;
 use std::f32::consts::PI;
 use std::path::{Path, PathBuf};
@@ -250,16 +250,6 @@ fn the_lamp_light_is_inside_its_open_shade() {
 #[test]
 fn the_camera_sees_the_table_the_shelves_and_a_cabinet() {
     let (scene, bvh) = room();
-    assert_eq!(scene.cameras.len(), 1);
-    let camera = &scene.cameras[0];
-    let Projection::Perspective { yfov, aspect } = camera.projection else {
-        panic!("a perspective camera");
-    };
-    let aspect = aspect.expect("an aspect ratio");
-    let forward = camera.forward.normalize();
-    let right = forward.cross(camera.up).normalize();
-    let up = right.cross(forward);
-    let half_height = (0.5 * yfov).tan();
     // Front faces, to one side of their middle (and of their quads' diagonals).
     let front_face = |b: &Block| Vec3::new(b.min.x + 0.75 * b.size().x, b.centre().y, b.max.z);
     let targets = [
@@ -275,26 +265,7 @@ fn the_camera_sees_the_table_the_shelves_and_a_cabinet() {
         ("shelf 2", front_face(&SHELVES[1])),
         ("cabinet 1", front_face(&CABINETS[0])),
     ];
-    for (name, target) in targets {
-        let p = in_frame(&scene, target);
-        let to = p - camera.position;
-        let depth = to.dot(forward);
-        assert!(depth > 0.0, "{name} is behind the camera");
-        let (x, y) = (to.dot(right) / depth, to.dot(up) / depth);
-        assert!(
-            y.abs() < half_height && x.abs() < half_height * aspect,
-            "{name} is outside the picture ({x}, {y})"
-        );
-        let hit = bvh
-            .intersect(camera.position, to.normalize(), 0.0, f32::INFINITY)
-            .unwrap();
-        assert!(
-            (hit.t - to.length()).abs() < 1e-4,
-            "{name} is hidden: {} m along, {} m away",
-            hit.t,
-            to.length()
-        );
-    }
+    assert_camera_sees(&scene, &bvh, &targets);
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! Checks the generators' tests share on the meshes they build: whether a surface is
 //! closed and which way it looks. Test-only; it reads meshes and changes nothing.
 
-use crate::output::gltf_writer::MeshData;
+use crate::output::gltf_writer::{GltfDocument, MeshData};
 use glam::Vec3;
 use std::collections::HashMap;
 
@@ -47,4 +47,14 @@ pub fn signed_volume(mesh: &MeshData) -> f64 {
             a.dot(b.cross(c)) / 6.0
         })
         .sum()
+}
+
+/// Asserts that the first six meshes of `doc` (walls, floor and ceiling) close a box of
+/// inner size `size` without a crack, looking into it (a negative enclosed volume).
+pub fn assert_closed_room_looking_in(doc: &GltfDocument, size: Vec3) {
+    let walls: Vec<&MeshData> = doc.meshes[..6].iter().collect();
+    assert!(open_edges(&walls).is_empty(), "the room has a crack");
+    let volume: f64 = walls.iter().map(|m| signed_volume(m)).sum();
+    let expected = f64::from(size.x * size.y * size.z);
+    assert!((volume + expected).abs() < 1e-4, "room volume {volume}");
 }

@@ -416,17 +416,12 @@ pub fn room_scene() -> GltfDocument {
 
 #[cfg(test)]
 mod tests {
-    use super::super::mesh_checks::{open_edges, signed_volume};
+    use super::super::mesh_checks::{assert_closed_room_looking_in, open_edges, signed_volume};
     use super::*;
 
     #[test]
     fn the_room_is_a_closed_surface_looking_in() {
-        let doc = room_scene();
-        let walls: Vec<&MeshData> = doc.meshes[..6].iter().collect();
-        assert!(open_edges(&walls).is_empty(), "the room has a crack");
-        let volume: f64 = walls.iter().map(|m| signed_volume(m)).sum();
-        let expected = f64::from(ROOM_SIZE.x * ROOM_SIZE.y * ROOM_SIZE.z);
-        assert!((volume + expected).abs() < 1e-4, "room volume {volume}");
+        assert_closed_room_looking_in(&room_scene(), ROOM_SIZE);
     }
 
     #[test]

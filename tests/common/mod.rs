@@ -221,3 +221,38 @@ pub fn gltfpack(input: &Path, output: &Path, extra: &[&str]) {
         String::from_utf8_lossy(&run.stderr)
     );
 }
+
+/// Asserts that `scene`'s one camera, a perspective one, sees every named target (world
+/// coordinates): in front of it, inside its picture, and not hidden behind anything.
+pub fn assert_camera_sees(scene: &Scene, bvh: &TriangleScene, targets: &[(&str, Vec3)]) {
+    assert_eq!(scene.cameras.len(), 1);
+    let camera = &scene.cameras[0];
+    let detp::scene::Projection::Perspective { yfov, aspect } = camera.projection else {
+        panic!("a perspective camera");
+    };
+    let aspect = aspect.expect("an aspect ratio");
+    let forward = camera.forward.normalize();
+    let right = forward.cross(camera.up).normalize();
+    let up = right.cross(forward);
+    let half_height = (0.5 * yfov).tan();
+    for &(name, target) in targets {
+        let p = (target.as_dvec3() - scene.origin).as_vec3();
+        let to = p - camera.position;
+        let depth = to.dot(forward);
+        assert!(depth > 0.0, "{name} is behind the camera");
+        let (x, y) = (to.dot(right) / depth, to.dot(up) / depth);
+        assert!(
+            y.abs() < half_height && x.abs() < half_height * aspect,
+            "{name} is outside the picture ({x}, {y})"
+        );
+        let hit = bvh
+            .intersect(camera.position, to.normalize(), 0.0, f32::INFINITY)
+            .unwrap();
+        assert!(
+            (hit.t - to.length()).abs() < 1e-4,
+            "{name} is hidden: {} m along, {} m away",
+            hit.t,
+            to.length()
+        );
+    }
+}
