@@ -5,7 +5,10 @@
 
 mod common;
 
-use common::{assert_camera_sees, bvh, detp, detp_ok, load_scene};
+use common::{
+    assert_camera_sees, detp, detp_ok, generated, in_frame, load_scene, material_name,
+    write_generated,
+};
 use detp::embree::TriangleScene;
 use detp::estimate::direct::{direct_irradiance, DirectSamples};
 use detp::generate::dining::{
@@ -18,26 +21,12 @@ use glam::{DVec3, Vec3};
 use std::f32::consts::PI;
 use std::path::{Path, PathBuf};
 
-fn write_dining(dir: &Path) -> PathBuf {
-    let path = dir.join("dining.glb");
-    detp_ok(&["scene", "dining", "--out", path.to_str().unwrap()]);
-    path
-}
-
 fn dining() -> (Scene, TriangleScene) {
-    let dir = tempfile::tempdir().unwrap();
-    let scene = load_scene(&write_dining(dir.path()));
-    let bvh = bvh(&scene);
-    (scene, bvh)
+    generated("dining")
 }
 
-/// A point of the generator's room frame in the loaded scene's frame.
-fn in_frame(scene: &Scene, p: Vec3) -> Vec3 {
-    (p.as_dvec3() - scene.origin).as_vec3()
-}
-
-fn material_name(scene: &Scene, triangle: u32) -> &str {
-    &scene.material_of(triangle).name
+fn write_dining(dir: &Path) -> PathBuf {
+    write_generated(dir, "dining")
 }
 
 /// `n` directions spread evenly over the sphere (a Fibonacci spiral).

@@ -4,7 +4,10 @@
 
 mod common;
 
-use common::{assert_camera_sees, bvh, detp, detp_ok, load_scene};
+use common::{
+    assert_camera_sees, detp, detp_ok, generated, in_frame, load_scene, material_name,
+    write_generated,
+};
 use detp::embree::TriangleScene;
 use detp::generate::room::{Block, CABINETS, SHELVES, TABLE_TOP};
 use detp::photon::{trace_photons, TraceSettings, Tracer};
@@ -13,26 +16,12 @@ use glam::Vec3;
 use std::f32::consts::PI;
 use std::path::{Path, PathBuf};
 
-fn write_room(dir: &Path) -> PathBuf {
-    let path = dir.join("room.glb");
-    detp_ok(&["scene", "room", "--out", path.to_str().unwrap()]);
-    path
-}
-
 fn room() -> (Scene, TriangleScene) {
-    let dir = tempfile::tempdir().unwrap();
-    let scene = load_scene(&write_room(dir.path()));
-    let bvh = bvh(&scene);
-    (scene, bvh)
+    generated("room")
 }
 
-/// A point of the generator's room frame in the loaded scene's frame.
-fn in_frame(scene: &Scene, p: Vec3) -> Vec3 {
-    (p.as_dvec3() - scene.origin).as_vec3()
-}
-
-fn material_name(scene: &Scene, triangle: u32) -> &str {
-    &scene.material_of(triangle).name
+fn write_room(dir: &Path) -> PathBuf {
+    write_generated(dir, "room")
 }
 
 #[test]

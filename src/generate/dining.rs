@@ -37,7 +37,9 @@
 //! so the room is read back through the same loader as any file. There is no randomness:
 //! every run writes the same file.
 
-use super::room::{box_mesh, empty_mesh, material, point_light, push_face, push_polygon, Block};
+use super::room::{
+    box_mesh, empty_mesh, material, point_light, push_face, push_polygon, room_shell, Block,
+};
 use crate::output::gltf_writer::{CameraData, GltfDocument, MaterialData, MeshData};
 use crate::scene::Projection;
 use glam::Vec3;
@@ -476,27 +478,11 @@ pub fn dining_scene() -> GltfDocument {
     ];
     let book_colours = materials.len() - FIRST_BOOK;
 
-    let room = Block {
-        min: Vec3::ZERO,
-        max: ROOM_SIZE,
-    };
-    let surfaces = [
-        ("floor", 1, false, FLOOR),
-        ("ceiling", 1, true, CEILING),
-        ("left wall", 0, false, WALL),
-        ("right wall", 0, true, ACCENT_WALL),
-        ("back wall", 2, false, WALL),
-        ("front wall", 2, true, WALL),
-    ];
-    let mut meshes: Vec<MeshData> = surfaces
-        .iter()
-        .map(|&(name, axis, max, material)| {
-            let mut mesh = empty_mesh(name, material);
-            let cells = [ROOM_CELLS[(axis + 1) % 3], ROOM_CELLS[(axis + 2) % 3]];
-            push_face(&mut mesh, &room, axis, max, cells, false);
-            mesh
-        })
-        .collect();
+    let mut meshes = room_shell(
+        ROOM_SIZE,
+        ROOM_CELLS,
+        [FLOOR, CEILING, WALL, ACCENT_WALL, WALL, WALL],
+    );
 
     meshes.push(box_mesh("table top", &TABLE_TOP, TABLE));
     let (inset, side) = (TABLE_LEG_INSET, TABLE_LEG_SIDE);

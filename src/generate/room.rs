@@ -163,6 +163,37 @@ pub(super) fn push_face(
     }
 }
 
+/// The six faces of a room of inner size `size` (corner at the origin) looking in: floor,
+/// ceiling, left, right, back and front wall, with `materials` in that order. Faces that
+/// span an axis cut it into the same `cells`, so they meet in shared corner vertices and
+/// the room has no crack a photon could slip through.
+pub(super) fn room_shell(size: Vec3, cells: [u32; 3], materials: [usize; 6]) -> Vec<MeshData> {
+    let room = Block {
+        min: Vec3::ZERO,
+        max: size,
+    };
+    let names = [
+        "floor",
+        "ceiling",
+        "left wall",
+        "right wall",
+        "back wall",
+        "front wall",
+    ];
+    names
+        .iter()
+        .zip(materials)
+        .enumerate()
+        .map(|(k, (name, material))| {
+            let (axis, max) = ([1, 1, 0, 0, 2, 2][k], k % 2 == 1);
+            let mut mesh = empty_mesh(name, material);
+            let face_cells = [cells[(axis + 1) % 3], cells[(axis + 2) % 3]];
+            push_face(&mut mesh, &room, axis, max, face_cells, false);
+            mesh
+        })
+        .collect()
+}
+
 pub(super) fn empty_mesh(name: &str, material: usize) -> MeshData {
     MeshData {
         name: name.into(),
@@ -295,27 +326,11 @@ pub fn room_scene() -> GltfDocument {
     // A lamp shade is seen and lit from inside and out.
     materials[SHADE].double_sided = true;
 
-    let room = Block {
-        min: Vec3::ZERO,
-        max: ROOM_SIZE,
-    };
-    let surfaces = [
-        ("floor", 1, false, FLOOR),
-        ("ceiling", 1, true, CEILING),
-        ("left wall", 0, false, BLUE_WALL),
-        ("right wall", 0, true, WALL),
-        ("back wall", 2, false, WALL),
-        ("front wall", 2, true, WALL),
-    ];
-    let mut meshes: Vec<MeshData> = surfaces
-        .iter()
-        .map(|&(name, axis, max, material)| {
-            let mut mesh = empty_mesh(name, material);
-            let cells = [ROOM_CELLS[(axis + 1) % 3], ROOM_CELLS[(axis + 2) % 3]];
-            push_face(&mut mesh, &room, axis, max, cells, false);
-            mesh
-        })
-        .collect();
+    let mut meshes = room_shell(
+        ROOM_SIZE,
+        ROOM_CELLS,
+        [FLOOR, CEILING, BLUE_WALL, WALL, WALL, WALL],
+    );
 
     let cabinet_materials = [CABINET_WHITE, CABINET_GREEN, CABINET_WHITE];
     for (k, (block, &material)) in CABINETS.iter().zip(&cabinet_materials).enumerate() {

@@ -256,3 +256,27 @@ pub fn assert_camera_sees(scene: &Scene, bvh: &TriangleScene, targets: &[(&str, 
         );
     }
 }
+
+/// `detp scene NAME` written into `dir` as `NAME.glb`.
+pub fn write_generated(dir: &Path, name: &str) -> PathBuf {
+    let path = dir.join(format!("{name}.glb"));
+    detp_ok(&["scene", name, "--out", path.to_str().unwrap()]);
+    path
+}
+
+/// `detp scene NAME`, loaded, with its triangle BVH.
+pub fn generated(name: &str) -> (Scene, TriangleScene) {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = load_scene(&write_generated(dir.path(), name));
+    let bvh = bvh(&scene);
+    (scene, bvh)
+}
+
+/// A point of a generator's frame (world coordinates) in the loaded scene's frame.
+pub fn in_frame(scene: &Scene, p: Vec3) -> Vec3 {
+    (p.as_dvec3() - scene.origin).as_vec3()
+}
+
+pub fn material_name(scene: &Scene, triangle: u32) -> &str {
+    &scene.material_of(triangle).name
+}
