@@ -10,90 +10,10 @@ use detp::detp::clip::DiscSupport;
 use detp::detp::points::Radius;
 use detp::estimate::direct::{direct_irradiance, DirectSamples};
 use detp::estimate::{estimate, DirectMode, MethodChoice, Options};
-use detp::output::gltf_writer::{GltfDocument, LightData, MaterialData, MeshData, PunctualLight};
+use detp::output::gltf_writer::{GltfDocument, LightData, MaterialData, PunctualLight};
 use detp::scene::Scene;
 use glam::{DVec3, Vec3};
 use std::f64::consts::PI;
-
-/// A quad with corners `a`, `b`, `c`, `d` (counter-clockwise seen from its front).
-fn quad(name: &str, corners: [Vec3; 4], material: usize) -> MeshData {
-    MeshData {
-        name: name.into(),
-        positions: corners.to_vec(),
-        normals: None,
-        indices: vec![0, 1, 2, 0, 2, 3],
-        material,
-        ..MeshData::default()
-    }
-}
-
-/// The six faces of the box [min, max], facing out.
-fn outward_box(min: Vec3, max: Vec3, material: usize) -> Vec<MeshData> {
-    let c = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
-    let (a, b) = (min, max);
-    vec![
-        quad(
-            "bottom",
-            [
-                c(a.x, a.y, a.z),
-                c(b.x, a.y, a.z),
-                c(b.x, a.y, b.z),
-                c(a.x, a.y, b.z),
-            ],
-            material,
-        ),
-        quad(
-            "top",
-            [
-                c(a.x, b.y, a.z),
-                c(a.x, b.y, b.z),
-                c(b.x, b.y, b.z),
-                c(b.x, b.y, a.z),
-            ],
-            material,
-        ),
-        quad(
-            "left",
-            [
-                c(a.x, a.y, a.z),
-                c(a.x, a.y, b.z),
-                c(a.x, b.y, b.z),
-                c(a.x, b.y, a.z),
-            ],
-            material,
-        ),
-        quad(
-            "right",
-            [
-                c(b.x, a.y, a.z),
-                c(b.x, b.y, a.z),
-                c(b.x, b.y, b.z),
-                c(b.x, a.y, b.z),
-            ],
-            material,
-        ),
-        quad(
-            "back",
-            [
-                c(a.x, a.y, a.z),
-                c(a.x, b.y, a.z),
-                c(b.x, b.y, a.z),
-                c(b.x, a.y, a.z),
-            ],
-            material,
-        ),
-        quad(
-            "front",
-            [
-                c(a.x, a.y, b.z),
-                c(b.x, a.y, b.z),
-                c(b.x, b.y, b.z),
-                c(a.x, b.y, b.z),
-            ],
-            material,
-        ),
-    ]
-}
 
 fn luminance(e: DVec3) -> f64 {
     e.element_sum() / 3.0

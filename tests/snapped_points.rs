@@ -16,7 +16,7 @@ use detp::detp::points::{samples, Points, Radius};
 use detp::detp::snap::TOLERANCE_SHARE;
 use detp::embree::TriangleScene;
 use detp::estimate::{estimate, Estimate, Options};
-use detp::output::gltf_writer::{GltfDocument, MeshData};
+use detp::output::gltf_writer::GltfDocument;
 use detp::scene::Scene;
 use glam::{DVec3, Vec3};
 
@@ -190,35 +190,6 @@ fn points_just_behind_their_surfaces_read_as_on_them() {
     assert!((largest - behind).abs() < 1e-3 * behind, "{largest} m");
 }
 
-/// The six faces of the box [min, max], facing out.
-fn outward_box(min: Vec3, max: Vec3) -> Vec<MeshData> {
-    let size = max - min;
-    let (x, y, z) = (
-        Vec3::new(size.x, 0.0, 0.0),
-        Vec3::new(0.0, size.y, 0.0),
-        Vec3::new(0.0, 0.0, size.z),
-    );
-    // Each face as a corner and two edges whose cross product points out.
-    [
-        (min, x, z),
-        (min + y, z, x),
-        (min, z, y),
-        (min + x, y, z),
-        (min, y, x),
-        (min + z, x, y),
-    ]
-    .into_iter()
-    .map(|(corner, e1, e2)| MeshData {
-        name: "box".into(),
-        positions: vec![corner, corner + e1, corner + e1 + e2, corner + e2],
-        normals: None,
-        indices: vec![0, 1, 2, 0, 2, 3],
-        material: 0,
-        ..MeshData::default()
-    })
-    .collect()
-}
-
 #[test]
 fn points_inside_closed_geometry_still_read_exactly_zero() {
     let dir = tempfile::tempdir().unwrap();
@@ -226,6 +197,7 @@ fn points_inside_closed_geometry_still_read_exactly_zero() {
     meshes.extend(outward_box(
         Vec3::new(-0.15, 0.0, -0.15),
         Vec3::new(0.15, 0.6, 0.15),
+        0,
     ));
     let doc = GltfDocument {
         meshes,

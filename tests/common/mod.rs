@@ -280,3 +280,83 @@ pub fn in_frame(scene: &Scene, p: Vec3) -> Vec3 {
 pub fn material_name(scene: &Scene, triangle: u32) -> &str {
     &scene.material_of(triangle).name
 }
+
+/// A quad with corners `a`, `b`, `c`, `d` (counter-clockwise seen from its front).
+pub fn quad(name: &str, corners: [Vec3; 4], material: usize) -> MeshData {
+    MeshData {
+        name: name.into(),
+        positions: corners.to_vec(),
+        normals: None,
+        indices: vec![0, 1, 2, 0, 2, 3],
+        material,
+        ..MeshData::default()
+    }
+}
+
+/// The six faces of the box [min, max], facing out.
+pub fn outward_box(min: Vec3, max: Vec3, material: usize) -> Vec<MeshData> {
+    let c = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
+    let (a, b) = (min, max);
+    vec![
+        quad(
+            "bottom",
+            [
+                c(a.x, a.y, a.z),
+                c(b.x, a.y, a.z),
+                c(b.x, a.y, b.z),
+                c(a.x, a.y, b.z),
+            ],
+            material,
+        ),
+        quad(
+            "top",
+            [
+                c(a.x, b.y, a.z),
+                c(a.x, b.y, b.z),
+                c(b.x, b.y, b.z),
+                c(b.x, b.y, a.z),
+            ],
+            material,
+        ),
+        quad(
+            "left",
+            [
+                c(a.x, a.y, a.z),
+                c(a.x, a.y, b.z),
+                c(a.x, b.y, b.z),
+                c(a.x, b.y, a.z),
+            ],
+            material,
+        ),
+        quad(
+            "right",
+            [
+                c(b.x, a.y, a.z),
+                c(b.x, b.y, a.z),
+                c(b.x, b.y, b.z),
+                c(b.x, a.y, b.z),
+            ],
+            material,
+        ),
+        quad(
+            "back",
+            [
+                c(a.x, a.y, a.z),
+                c(a.x, b.y, a.z),
+                c(b.x, b.y, a.z),
+                c(b.x, a.y, a.z),
+            ],
+            material,
+        ),
+        quad(
+            "front",
+            [
+                c(a.x, a.y, b.z),
+                c(b.x, a.y, b.z),
+                c(b.x, b.y, b.z),
+                c(a.x, b.y, b.z),
+            ],
+            material,
+        ),
+    ]
+}
