@@ -426,3 +426,56 @@ outputs = ["irradiance.csv", "part.partial"]
     let again = detp_ok(&["batch", &text(&jobs)]);
     assert!(String::from_utf8_lossy(&again.stdout).contains("2 skipped as complete"));
 }
+
+#[test]
+fn each_shard_lights_only_its_own_points_and_together_they_cast_the_single_runs_rays() {
+    // The Cornell box's light is an emissive quad: its direct light is sampled until each
+    // point's own error is small, so shadow rays differ per point; every shard must cast
+    // exactly the rays of its points, the sum being the one-machine run's.
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let single = d.join("single.csv");
+    let mut whole = csv_job(&single, &[]);
+    whole.extend(strings(&["--stats", &text(&d.join("single.json"))]));
+    detp_threads(2, &whole);
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("single.json")).unwrap()).unwrap();
+    let single_rays = stats["direct"]["shadow_rays"].as_u64().unwrap();
+
+    let parts = shards(
+        d,
+        "direct",
+        &csv_job(&d.join("unused.csv"), &[]),
+        3,
+        1,
+        &[0, 1, 2],
+    );
+    let mut rays = 0;
+    for (i, path) in parts.iter().enumerate() {
+        let part = detp::estimate::partial::read_partial_file(path)
+            .unwrap()
+            .part;
+        let direct = part
+            .direct
+            .expect("every shard carries its points' direct light");
+        // 200 points over 3 shards: points i ≡ I (mod 3).
+        assert_eq!(direct.irradiance.len(), [67, 67, 66][i], "shard {i}");
+        assert_eq!(part.shared.is_some(), i == 0, "shard {i}");
+        assert!(
+            direct.shadow_rays > 0 && direct.shadow_rays < single_rays,
+            "shard {i}"
+        );
+        rays += direct.shadow_rays;
+    }
+    assert_eq!(rays, single_rays);
+    let merged = d.join("merged.csv");
+    detp_ok(&[
+        "merge",
+        &text(&parts[2]),
+        &text(&parts[0]),
+        &text(&parts[1]),
+        "--out",
+        &text(&merged),
+    ]);
+    same_bytes(&single, &merged);
+}

@@ -224,8 +224,8 @@ fn into_partial(
     counts.segments_traced = run.traced.segments;
     let shared = shard.carries_shared().then(|| Shared {
         areas: plan.support.areas().to_vec(),
-        direct: plan.direct.take(),
     });
+    let direct = plan.direct.take();
     Partial {
         shard,
         batches: options.batches,
@@ -244,6 +244,7 @@ fn into_partial(
         index_report: run.index_report,
         phases: plan.phases.seconds,
         shared,
+        direct,
         sums: run.held.into_iter().zip(run.sums.sums).collect(),
     }
 }

@@ -17,6 +17,7 @@
 //! count. This module uses the scene model, the triangle BVH and `geom`'s surface offset;
 //! it shares nothing with the photon tracer or the DETP methods.
 
+use super::partial::Shard;
 use crate::embree::TriangleScene;
 use crate::geom::{offset_off_surface, orthonormal_basis};
 use crate::photon::PhotonRng;
@@ -279,6 +280,32 @@ pub fn direct_irradiance(
     seed: u64,
     progress: &(dyn Fn(u64) + Sync),
 ) -> DirectLight {
+    direct_irradiance_of_shard(
+        scene,
+        bvh,
+        points,
+        normals,
+        samples,
+        seed,
+        Shard::WHOLE,
+        progress,
+    )
+}
+
+/// [`direct_irradiance`] at the points `shard` owns ([`Shard::points`]) only, in their
+/// order: each point's samples are a function of the seed and its own index, so the
+/// shards' values are the one-machine run's, bit for bit.
+#[allow(clippy::too_many_arguments)]
+pub fn direct_irradiance_of_shard(
+    scene: &Scene,
+    bvh: &TriangleScene,
+    points: &[Vec3],
+    normals: &[Vec3],
+    samples: DirectSamples,
+    seed: u64,
+    shard: Shard,
+    progress: &(dyn Fn(u64) + Sync),
+) -> DirectLight {
     let sampler = Sampler {
         scene,
         bvh,
@@ -294,11 +321,11 @@ pub fn direct_irradiance(
             (rounds, rounds)
         }
     };
-    let per_point: Vec<(DVec3, DVec3, u64, u64)> = points
+    let owned: Vec<usize> = shard.points(points.len()).collect();
+    let per_point: Vec<(DVec3, DVec3, u64, u64)> = owned
         .par_iter()
-        .zip(normals)
-        .enumerate()
-        .map(|(i, (&p, &n))| {
+        .map(|&i| {
+            let (p, n) = (points[i], normals[i]);
             let origin = offset_off_surface(p, n, sampler.extent);
             let mut rays = 0u64;
             let mut rng = PhotonRng::for_photon(seed ^ 0x4449_5245_4354, i as u64);

@@ -50,17 +50,25 @@ pub fn finish(parts: &[Partial]) -> Result<Estimate, EstimateError> {
     };
     let shared = first.shared.as_ref().expect("found with shared data");
     let sums = batches_in_order(parts, first)?;
+    let direct = direct_of_every_point(parts, first.points)?;
     let mut estimates = combine(
         &sums,
         first.photon_power,
         &shared.areas,
         first.rule,
-        shared.direct.as_ref(),
+        direct.as_ref(),
     );
     if first.points == 0 {
         estimates = PointEstimates::default();
     }
-    let stats = run_stats(parts, first, &sums, &estimates);
+    let mut stats = run_stats(parts, first, &sums, &estimates);
+    if let Some(d) = &direct {
+        stats.insert(
+            "direct".into(),
+            json!({"shadow_rays": d.shadow_rays, "area_samples": d.area_samples,
+                   "shadow_rays_per_point": d.shadow_rays as f64 / first.points.max(1) as f64}),
+        );
+    }
     let disc_radius = estimates
         .level
         .iter()
@@ -76,6 +84,57 @@ pub fn finish(parts: &[Partial]) -> Result<Estimate, EstimateError> {
         notes: first.notes.clone(),
         stats,
     })
+}
+
+/// The direct light of every point from the parts that lit them (each shard its points
+/// i mod N = I), or None where the run has none (`--direct detp`).
+fn direct_of_every_point(
+    parts: &[Partial],
+    points: usize,
+) -> Result<Option<DirectLight>, EstimateError> {
+    if parts.iter().all(|p| p.direct.is_none()) {
+        return Ok(None);
+    }
+    let mut whole = DirectLight {
+        irradiance: vec![DVec3::ZERO; points],
+        standard_error: vec![DVec3::ZERO; points],
+        ..DirectLight::default()
+    };
+    let mut lit = vec![false; points];
+    for part in parts {
+        let Some(d) = &part.direct else {
+            return Err(EstimateError::Internal(format!(
+                "shard {} carries no direct light while others do",
+                part.shard
+            )));
+        };
+        let owned: Vec<usize> = part.shard.points(points).collect();
+        if owned.len() != d.irradiance.len() || owned.len() != d.standard_error.len() {
+            return Err(EstimateError::Internal(format!(
+                "shard {} carries the direct light of {} points, not its {}",
+                part.shard,
+                d.irradiance.len(),
+                owned.len()
+            )));
+        }
+        for (j, &i) in owned.iter().enumerate() {
+            if std::mem::replace(&mut lit[i], true) {
+                return Err(EstimateError::Internal(format!(
+                    "point {i}'s direct light is in two parts"
+                )));
+            }
+            whole.irradiance[i] = d.irradiance[j];
+            whole.standard_error[i] = d.standard_error[j];
+        }
+        whole.shadow_rays += d.shadow_rays;
+        whole.area_samples += d.area_samples;
+    }
+    if let Some(i) = lit.iter().position(|&l| !l) {
+        return Err(EstimateError::Internal(format!(
+            "no part carries point {i}'s direct light"
+        )));
+    }
+    Ok(Some(whole))
 }
 
 /// The parts' batch sums, each batch once, in batch order (up to the first one missing).

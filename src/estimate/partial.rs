@@ -2,12 +2,13 @@
 //! computed, for `detp merge` to combine into exactly what the whole run gives.
 //!
 //! A shard I of N takes the run's photon batches b with b mod N = I (a run has 16
-//! interleaved batches unless it asks for more, so N ≤ the batch count). Every shard
-//! derives the same radius, method and disc supports (all deterministic from the scene,
-//! points and options); shard 0 also computes the direct light, which is per point rather
-//! than per photon, and carries it with the support areas.
+//! interleaved batches unless it asks for more, so N ≤ the batch count), and the direct
+//! light of the points i with i mod N = I: per-point work is split like the per-photon
+//! work, so no shard waits on one that also lights every point. Every shard derives the
+//! same radius, method and disc supports (all deterministic from the scene, points and
+//! options); shard 0 carries the support areas.
 //!
-//! Layout (version 2), all little-endian:
+//! Layout (version 3), all little-endian:
 //!
 //! | offset | size | field |
 //! | --- | --- | --- |
@@ -19,7 +20,7 @@
 //! | 24 | 8 | job digest (u64, [`job_digest`]) |
 //! | 32 | 8 | points P (u64) |
 //! | 40 | 4 | batches held h (u32) |
-//! | 44 | 4 | flags (u32): bit 0 shared per-point data follows (shard 0), bit 1 it includes direct light, bit 2 each point's radius is chosen from its crossings |
+//! | 44 | 4 | flags (u32): bit 0 the support areas follow (shard 0), bit 1 the direct light of the shard's points follows, bit 2 each point's radius is chosen from its crossings |
 //! | 48 | 4 | nested radii L a disc counts at (u32, 1 to 8) |
 //! | 52 | 4 | 0 (reserved) |
 //! | 56 | 8 | description size m in bytes (u64) |
@@ -27,7 +28,7 @@
 //! | 64 + m | 4h | the batches held (u32 each, increasing) |
 //! | … | 24 P L h | per batch held, per point and ring: Σ power of the crossing segments r, g, b (f64, W) |
 //! | … | 8 P L | with bit 0: each point's support area per level (f64, m²) |
-//! | … | 48 P | with bit 1: direct irradiance r, g, b, then its standard error r, g, b (f64, W/m²) |
+//! | … | 48 Pᵢ | with bit 1, for the shard's Pᵢ points (i mod N = I, increasing): direct irradiance r, g, b, then its standard error r, g, b (f64, W/m²) |
 //! | end | 8 | XXH3-64 of every byte before it |
 //!
 //! Files are written whole or not at all ([`crate::atomic`]); reading checks the size the
@@ -47,7 +48,7 @@ use std::fmt;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-pub const PARTIAL_FILE_VERSION: u32 = 2;
+pub const PARTIAL_FILE_VERSION: u32 = 3;
 const MAGIC: &[u8; 8] = b"DETPPART";
 const HEADER_BYTES: usize = 64;
 
@@ -68,9 +69,16 @@ impl Shard {
         (self.index as usize..batches).step_by(self.count.max(1) as usize)
     }
 
-    /// Whether this shard computes the per-point parts every shard shares.
+    /// Whether this shard carries the per-point data every shard derives alike (the
+    /// support areas).
     pub fn carries_shared(&self) -> bool {
         self.index == 0
+    }
+
+    /// The points of `count` whose per-point work (direct light) this shard does: i with
+    /// i mod N = I, increasing.
+    pub fn points(&self, count: usize) -> impl Iterator<Item = usize> {
+        (self.index as usize..count).step_by(self.count.max(1) as usize)
     }
 }
 
@@ -120,8 +128,6 @@ impl PartCounts {
 pub struct Shared {
     /// Each point's support area per level (point-major, m²).
     pub areas: Vec<f64>,
-    /// None with `--direct detp`.
-    pub direct: Option<DirectLight>,
 }
 
 /// What one shard of a run computed.
@@ -144,7 +150,7 @@ pub struct Partial {
     pub streamed: bool,
     pub from_ray_file: bool,
     pub notes: Vec<String>,
-    /// Statistics fixed before tracing (shard 0's also count the direct light).
+    /// Statistics fixed before tracing.
     pub setup_stats: serde_json::Map<String, serde_json::Value>,
     pub counts: PartCounts,
     /// The index's report after the last batch this part queried, with that batch.
@@ -152,6 +158,9 @@ pub struct Partial {
     /// Seconds per phase of this part.
     pub phases: serde_json::Map<String, serde_json::Value>,
     pub shared: Option<Shared>,
+    /// The direct light of this shard's points ([`Shard::points`]), in their order; None
+    /// with `--direct detp`.
+    pub direct: Option<DirectLight>,
     /// `(b, power)`: batch b's Σ crossing power per point and ring (W, RGB; point-major),
     /// batches increasing.
     pub sums: Vec<(usize, Vec<DVec3>)>,
@@ -247,18 +256,11 @@ pub fn write_partial_file(
                    part.counts.segments_traced, part.counts.stored_segments],
         "index_report": part.index_report,
         "phases": part.phases,
-        "direct_counts": part.shared.as_ref().and_then(|s| s.direct.as_ref())
-            .map(|d| [d.shadow_rays, d.area_samples]),
+        "direct_counts": part.direct.as_ref().map(|d| [d.shadow_rays, d.area_samples]),
     });
     let description = serde_json::to_vec(&description).expect("JSON of plain values");
-    let shared_flags = match &part.shared {
-        None => 0u32,
-        Some(Shared { direct: None, .. }) => 1,
-        Some(Shared {
-            direct: Some(_), ..
-        }) => 3,
-    };
-    let flags = shared_flags
+    let flags = u32::from(part.shared.is_some())
+        | if part.direct.is_some() { 2 } else { 0 }
         | if part.rule == RadiusRule::PerPoint {
             4
         } else {
@@ -293,10 +295,10 @@ pub fn write_partial_file(
         for a in &shared.areas {
             out.extend_from_slice(&a.to_le_bytes());
         }
-        if let Some(d) = &shared.direct {
-            vectors(&mut out, &d.irradiance);
-            vectors(&mut out, &d.standard_error);
-        }
+    }
+    if let Some(d) = &part.direct {
+        vectors(&mut out, &d.irradiance);
+        vectors(&mut out, &d.standard_error);
     }
     let checksum = xxhash_rust::xxh3::xxh3_64(&out);
     out.extend_from_slice(&checksum.to_le_bytes());
@@ -362,15 +364,20 @@ pub fn read_partial_file(path: &Path) -> Result<PartialFile, PartialFileError> {
     let shared = flags & 1 != 0;
     let direct = flags & 2 != 0;
     let slots = u128::from(points) * u128::from(levels);
+    let owned = if count > 0 && points > u64::from(index) {
+        (points - u64::from(index) - 1) / u64::from(count) + 1
+    } else {
+        0
+    };
     // Sizes in u128, so that no header, however damaged, overflows them.
     let expected = HEADER_BYTES as u128
         + u128::from(described)
         + u128::from(held) * (4 + 24 * slots)
         + if shared { 8 * slots } else { 0 }
-        + if direct { 48 * u128::from(points) } else { 0 }
+        + if direct { 48 * u128::from(owned) } else { 0 }
         + 8;
     let levels_valid = (1..=MAX_LEVELS as u32).contains(&levels) && reserved == 0;
-    if expected != bytes.len() as u128 || flags > 7 || (direct && !shared) || !levels_valid {
+    if expected != bytes.len() as u128 || flags > 7 || !levels_valid {
         return Err(fail(format!(
             "damaged or truncated: the header implies {expected} bytes, the file has {}",
             bytes.len()
@@ -424,19 +431,18 @@ pub fn read_partial_file(path: &Path) -> Result<PartialFile, PartialFileError> {
         .into_iter()
         .map(|b| (b, c.vectors(points * levels)))
         .collect();
-    let shared = shared.then(|| {
-        let areas = (0..points * levels).map(|_| c.f64()).collect();
-        let direct = direct.then(|| {
-            let [shadow_rays, area_samples]: [u64; 2] =
-                serde_json::from_value(d["direct_counts"].clone()).unwrap_or([0, 0]);
-            DirectLight {
-                irradiance: c.vectors(points),
-                standard_error: c.vectors(points),
-                shadow_rays,
-                area_samples,
-            }
-        });
-        Shared { areas, direct }
+    let shared = shared.then(|| Shared {
+        areas: (0..points * levels).map(|_| c.f64()).collect(),
+    });
+    let direct = direct.then(|| {
+        let [shadow_rays, area_samples]: [u64; 2] =
+            serde_json::from_value(d["direct_counts"].clone()).unwrap_or([0, 0]);
+        DirectLight {
+            irradiance: c.vectors(owned as usize),
+            standard_error: c.vectors(owned as usize),
+            shadow_rays,
+            area_samples,
+        }
     });
     let part = Partial {
         shard: Shard { index, count },
@@ -464,6 +470,7 @@ pub fn read_partial_file(path: &Path) -> Result<PartialFile, PartialFileError> {
         index_report,
         phases: object("phases")?,
         shared,
+        direct,
         sums,
     };
     Ok(PartialFile {

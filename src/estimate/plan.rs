@@ -5,7 +5,7 @@
 //! so every shard plans the same run. Nothing is traced for the estimate itself (only the
 //! pilot that measures the landing density), nothing is printed or written.
 
-use super::direct::{direct_irradiance, DirectLight};
+use super::direct::{direct_irradiance_of_shard, DirectLight};
 use super::radius::RadiusRule;
 use super::{
     check_memory, DirectMode, EstimateError, MethodChoice, Options, PhaseClock, Progress, Shard,
@@ -396,7 +396,8 @@ fn supports(
     s.with_levels(discs, levels)
 }
 
-/// The direct light by shadow rays, where this shard carries it (or as given).
+/// The direct light by shadow rays at the points this shard owns (or as given, for the
+/// whole run).
 #[allow(clippy::too_many_arguments)]
 fn direct_light(
     scene: &Scene,
@@ -410,34 +411,35 @@ fn direct_light(
 ) -> Option<DirectLight> {
     match options.direct {
         DirectMode::ShadowRays if given.is_some() => given.cloned(),
-        DirectMode::ShadowRays if shard.carries_shared() => {
+        DirectMode::ShadowRays => {
             progress(Progress::Begin {
                 phase: "direct light",
-                total: points.len() as u64,
+                total: shard.points(points.len()).count() as u64,
                 unit: "points",
             });
-            let d = direct_irradiance(
+            let d = direct_irradiance_of_shard(
                 scene,
                 bvh,
                 &points.positions,
                 &points.normals,
                 options.direct_samples,
                 options.seed,
+                shard,
                 &|n| progress(Progress::Advance(n)),
             );
             progress(Progress::End);
             stats.insert(
                 "direct".into(),
                 json!({"shadow_rays": d.shadow_rays, "area_samples": d.area_samples,
-                       "shadow_rays_per_point": d.shadow_rays as f64 / points.len().max(1) as f64}),
+                       "shadow_rays_per_point": d.shadow_rays as f64 / d.irradiance.len().max(1) as f64}),
             );
             Some(d)
         }
-        DirectMode::ShadowRays | DirectMode::Detp => None,
+        DirectMode::Detp => None,
     }
 }
 
-/// Radius, method, memory checks, supports and (for the shard carrying it) direct light.
+/// Radius, method, memory checks, supports and the direct light of the shard's points.
 pub(super) fn plan<'a>(
     scene: &'a Scene,
     bvh: &'a TriangleScene,
