@@ -2,7 +2,7 @@
 
 use super::progress;
 use super::{Failure, LoadFlags};
-use detp::embree::{BuildQuality, Device, TriangleScene};
+use detp::embree::{BuildQuality, Device, EmbreeError, TriangleScene};
 use detp::generate::{cornell, dining, forest, room, tree};
 use detp::output::gltf_writer::GltfDocument;
 use detp::photon::{trace_photons, write_ray_file, RayFileHeader, TraceSettings, Tracer};
@@ -63,7 +63,11 @@ pub fn build_bvh(scene: &Scene, expected_rays: f64) -> Result<BuiltBvh, Failure>
             .map(|m| m.triangles.len())
             .sum::<usize>();
     let quality = super::bvh_quality().resolve(built_triangles, expected_rays);
-    let device = Device::new().map_err(|e| Failure::Internal(e.to_string()))?;
+    let device = Device::new().map_err(|e| match e {
+        // A device config the user set that Embree cannot take.
+        EmbreeError::Input(message) => Failure::Input(message),
+        other => Failure::Internal(other.to_string()),
+    })?;
     let start = Instant::now();
     let bvh = detp::bvh::build(&device, scene, quality)
         .map_err(|e| Failure::Internal(format!("{}: {e}", scene.source.display())))?;

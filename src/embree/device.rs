@@ -1,8 +1,9 @@
-//! The Embree device: creation, the version check against the vendored bindings, and
-//! Embree's error callback turned into Rust errors.
+//! The Embree device: creation (with the user's device config from
+//! [`CONFIG_VARIABLE`]), the version check against the vendored bindings, and Embree's
+//! error callback turned into Rust errors.
 
 use super::ffi;
-use std::ffi::{c_char, c_void, CStr};
+use std::ffi::{c_char, c_void, CStr, CString};
 use std::fmt;
 use std::sync::atomic::{AtomicI64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -39,6 +40,49 @@ impl fmt::Display for EmbreeError {
 }
 
 impl std::error::Error for EmbreeError {}
+
+/// The environment variable whose value, when set, is handed to `rtcNewDevice` as its
+/// config string: e.g. `isa=sse4.2` forces Embree's SSE4.2 kernels, `threads=1` its own
+/// build threads. Results do not depend on the kernels (see [`super::Hit`]); this is how
+/// that is tested, and how a run is pinned to what an older node can do.
+pub const CONFIG_VARIABLE: &str = "DETP_EMBREE_CONFIG";
+
+/// The kernel sets `isa=` may name (Embree 3 and 4 spellings). Embree itself takes any
+/// other word silently as SSE2, which would make a typo look like a pinned run.
+const KNOWN_ISAS: [&str; 7] = [
+    "sse2",
+    "sse4.2",
+    "avx",
+    "avx2",
+    "avx512",
+    "avx512knl",
+    "avx512skx",
+];
+
+/// The device config the user set in [`CONFIG_VARIABLE`], if any.
+fn user_config() -> Result<Option<CString>, EmbreeError> {
+    let Some(value) = std::env::var_os(CONFIG_VARIABLE) else {
+        return Ok(None);
+    };
+    let text = value
+        .into_string()
+        .map_err(|_| EmbreeError::Input(format!("{CONFIG_VARIABLE} is not valid UTF-8")))?;
+    for setting in text.split(',') {
+        if let Some((key, isa)) = setting.split_once('=') {
+            let key = key.trim();
+            if (key == "isa" || key == "max_isa") && !KNOWN_ISAS.contains(&isa.trim()) {
+                return Err(EmbreeError::Input(format!(
+                    "{CONFIG_VARIABLE}: {key}={} is not one of Embree's kernel sets ({})",
+                    isa.trim(),
+                    KNOWN_ISAS.join(", ")
+                )));
+            }
+        }
+    }
+    CString::new(text)
+        .map(Some)
+        .map_err(|_| EmbreeError::Input(format!("{CONFIG_VARIABLE} holds a NUL character")))
+}
 
 fn error_name(code: u32) -> &'static str {
     match ffi::RTCError(code) {
@@ -118,15 +162,27 @@ unsafe extern "C" fn on_memory(user: *mut c_void, bytes: isize, _post: bool) -> 
 }
 
 impl Device {
-    /// Creates a device and checks that the linked library matches the bindings'
-    /// major.minor version (the layout of `RTCHit` and the query context depend on it).
+    /// Creates a device, configured by [`CONFIG_VARIABLE`] when it is set, and checks
+    /// that the linked library matches the bindings' major.minor version (the layout of
+    /// `RTCHit` and the query context depend on it).
     pub fn new() -> Result<Device, EmbreeError> {
-        // SAFETY: a null config string asks for the default configuration.
-        let raw = unsafe { ffi::rtcNewDevice(std::ptr::null()) };
+        let config = user_config()?;
+        let config_pointer = config.as_ref().map_or(std::ptr::null(), |c| c.as_ptr());
+        // SAFETY: the config is null (the default configuration) or a NUL-terminated
+        // string that outlives the call; Embree parses it during the call only.
+        let raw = unsafe { ffi::rtcNewDevice(config_pointer) };
         if raw.is_null() {
             // SAFETY: rtcGetDeviceError accepts a null device and then reports the error
             // of the last failed device creation on this thread.
             let code = unsafe { ffi::rtcGetDeviceError(std::ptr::null_mut()) };
+            if let Some(c) = &config {
+                return Err(EmbreeError::Input(format!(
+                    "Embree refused the device config {CONFIG_VARIABLE}={:?} (error {}: {})",
+                    c.to_string_lossy(),
+                    code.0,
+                    error_name(code.0)
+                )));
+            }
             return Err(EmbreeError::Api {
                 code: code.0,
                 message: "rtcNewDevice failed".into(),

@@ -22,6 +22,6 @@ mod v4;
 #[cfg(embree4)]
 use v4 as version;
 
-pub use device::{Device, EmbreeError};
+pub use device::{Device, EmbreeError, CONFIG_VARIABLE};
 pub use discs::DiscScene;
 pub use triangles::{BuildQuality, Hit, HitFilter, InstancedMesh, TriangleMesh, TriangleScene};

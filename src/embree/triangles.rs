@@ -5,6 +5,15 @@
 //! Triangles get one id space: the world mesh's triangles first, then each instance's
 //! triangles in turn (`base + primitive`). Hits report that id, the hit's geometric normal
 //! in world space (Embree reports it in the instanced mesh's own frame) and barycentrics.
+//!
+//! Embree answers *which* triangle a ray meets; the distance, barycentrics and normal are
+//! computed again here from that triangle's corners, in f64 by Möller–Trumbore in the
+//! mesh's own frame. Embree's SIMD kernels (SSE2, SSE4.2, AVX, AVX2, AVX-512: picked by
+//! the CPU, or by [`super::CONFIG_VARIABLE`]) differ in the last bit of t, u and v; this
+//! arithmetic is the same instructions on every x86-64 CPU, so photon paths, clipped discs
+//! and pictures do not depend on the node that traced them. What can still differ is the
+//! triangle itself where a ray meets an edge or a vertex shared by two triangles within
+//! rounding (docs/methods.md, "Determinism", measures how rarely).
 
 use super::{ffi, version, Device, EmbreeError};
 use glam::{Affine3A, Mat3A, Vec3};
@@ -76,6 +85,16 @@ pub struct InstancedMesh<'a> {
     pub transforms: &'a [Affine3A],
 }
 
+/// Where an instance puts its mesh: the first id of its triangles, which mesh (an index
+/// into [`TriangleScene`]'s corners), world → mesh frame for rays, and mesh → world for
+/// normals.
+struct Placement {
+    base: u32,
+    mesh: usize,
+    to_mesh: Affine3A,
+    normal_matrix: Mat3A,
+}
+
 /// What a filter callback needs: boxed in the scene, its address given to Embree.
 struct FilterSlot {
     filter: Box<dyn HitFilter>,
@@ -87,8 +106,11 @@ pub struct TriangleScene {
     raw: ffi::RTCScene,
     /// Scenes of instanced meshes, released after `raw`.
     children: Vec<ffi::RTCScene>,
-    /// Per instance (top-level geometry id − 1): first triangle id and the normal matrix.
-    instances: Vec<(u32, Mat3A)>,
+    /// Per instance (top-level geometry id − 1).
+    instances: Vec<Placement>,
+    /// Per mesh (the world mesh first, then each instanced one), each triangle's corners
+    /// in the mesh's frame: what a hit is computed again from (see the module docs).
+    corners: Vec<Vec<[Vec3; 3]>>,
     /// Kept alive for Embree's callbacks; never read from Rust after the build. Boxed
     /// each, because Embree holds their addresses and a growing Vec would move them.
     #[allow(clippy::vec_box)]
@@ -210,6 +232,7 @@ impl TriangleScene {
             raw,
             children: Vec::new(),
             instances: Vec::new(),
+            corners: vec![corners_of(&world)],
             _filters: Vec::new(),
             triangle_count: total as usize,
         };
@@ -224,6 +247,8 @@ impl TriangleScene {
         }
         for m in instanced {
             let count = m.mesh.triangles.len() as u32;
+            let mesh = scene.corners.len();
+            scene.corners.push(corners_of(&m.mesh));
             // SAFETY: the device is live.
             let child = unsafe { ffi::rtcNewScene(device.raw()) };
             device.take_error()?;
@@ -263,8 +288,12 @@ impl TriangleScene {
                     ffi::rtcReleaseGeometry(instance);
                 }
                 device.take_error()?;
-                let normal_matrix = transform.matrix3.inverse().transpose();
-                scene.instances.push((next_id, normal_matrix));
+                scene.instances.push(Placement {
+                    base: next_id,
+                    mesh,
+                    to_mesh: transform.inverse(),
+                    normal_matrix: transform.matrix3.inverse().transpose(),
+                });
                 next_id += count;
             }
         }
@@ -363,23 +392,35 @@ impl TriangleScene {
         &self.device
     }
 
+    /// The hit Embree found, its distance, barycentrics and normal computed again from the
+    /// triangle's corners (module docs), t kept within the query's (`t_near`, `t_far`).
     #[inline]
-    fn resolve(&self, raw: RawHit) -> Hit {
-        match self.instances.get(raw.instance.wrapping_sub(1) as usize) {
-            Some(&(base, normal_matrix)) if raw.instance != ffi::RTC_INVALID_GEOMETRY_ID => Hit {
-                t: raw.t,
-                triangle: base + raw.primitive,
-                normal: normal_matrix * raw.normal,
-                u: raw.u,
-                v: raw.v,
-            },
-            _ => Hit {
-                t: raw.t,
-                triangle: raw.primitive,
-                normal: raw.normal,
-                u: raw.u,
-                v: raw.v,
-            },
+    fn resolve(&self, raw: RawHit, origin: Vec3, direction: Vec3, t_near: f32, t_far: f32) -> Hit {
+        let placement = self
+            .instances
+            .get(raw.instance.wrapping_sub(1) as usize)
+            .filter(|_| raw.instance != ffi::RTC_INVALID_GEOMETRY_ID);
+        let (base, mesh, origin, direction) = match placement {
+            Some(p) => (
+                p.base,
+                p.mesh,
+                p.to_mesh.transform_point3(origin),
+                p.to_mesh.transform_vector3(direction),
+            ),
+            None => (0, 0, origin, direction),
+        };
+        let corners = self.corners[mesh][raw.primitive as usize];
+        let (t, u, v, normal) = match meet(corners, origin, direction) {
+            Some((t, u, v, normal)) => (t.clamp(t_near, t_far), u, v, normal),
+            // Parallel to the plane within rounding: Embree's own reading is all there is.
+            None => (raw.t, raw.u, raw.v, raw.normal),
+        };
+        Hit {
+            t,
+            triangle: base + raw.primitive,
+            normal: placement.map_or(normal, |p| p.normal_matrix * normal),
+            u,
+            v,
         }
     }
 
@@ -402,7 +443,7 @@ impl TriangleScene {
     ) -> Option<Hit> {
         // SAFETY: `self.raw` is committed and alive while `self` is.
         let raw = unsafe { version::intersect1(self.raw, origin, direction, t_near, t_far, tag) };
-        raw.map(|raw| self.resolve(raw))
+        raw.map(|raw| self.resolve(raw, origin, direction, t_near, t_far))
     }
 
     /// Whether any triangle lies on `origin + t·direction` for t in (`t_near`, `t_far`):
@@ -425,6 +466,39 @@ impl TriangleScene {
         // SAFETY: `self.raw` is committed and alive while `self` is.
         unsafe { version::occluded1(self.raw, origin, direction, t_near, t_far, tag) }
     }
+}
+
+/// Each triangle's three corners, in the mesh's frame.
+fn corners_of(mesh: &TriangleMesh) -> Vec<[Vec3; 3]> {
+    mesh.triangles
+        .iter()
+        .map(|t| t.map(|i| mesh.positions[i as usize]))
+        .collect()
+}
+
+/// Where the line `origin + t·direction` meets the plane of `corners`, by Möller–Trumbore
+/// in f64: (t, u, v, the unnormalised normal (v1 − v0) × (v2 − v0)), Embree's conventions;
+/// `None` when the line is parallel to the plane within rounding. Plain IEEE arithmetic with no fused
+/// operations, so every CPU gives the same bits.
+fn meet(corners: [Vec3; 3], origin: Vec3, direction: Vec3) -> Option<(f32, f32, f32, Vec3)> {
+    let [v0, v1, v2] = corners.map(|c| c.as_dvec3());
+    let (o, d) = (origin.as_dvec3(), direction.as_dvec3());
+    let (e1, e2) = (v1 - v0, v2 - v0);
+    let p = d.cross(e2);
+    let det = e1.dot(p);
+    if det == 0.0 || !det.is_finite() {
+        return None;
+    }
+    let s = o - v0;
+    let q = s.cross(e1);
+    let inverse = 1.0 / det;
+    let (t, u, v) = (
+        (e2.dot(q) * inverse) as f32,
+        (s.dot(p) * inverse) as f32,
+        (d.dot(q) * inverse) as f32,
+    );
+    // A line all but parallel to the plane: nothing finite to improve on.
+    (t.is_finite() && u.is_finite() && v.is_finite()).then(|| (t, u, v, e1.cross(e2).as_vec3()))
 }
 
 fn check_mesh(mesh: &TriangleMesh) -> Result<(), EmbreeError> {
