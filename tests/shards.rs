@@ -479,3 +479,72 @@ fn each_shard_lights_only_its_own_points_and_together_they_cast_the_single_runs_
     ]);
     same_bytes(&single, &merged);
 }
+
+#[test]
+fn a_merge_reads_the_parts_block_by_block_within_max_memory() {
+    // 10⁵ points × 6 rings × 16 batches × 24 B: 230 MB of batch sums over the 8 parts. The
+    // merge reads them a block of points at a time, within 160 MB (its bound: 32 MB, 1 KB a
+    // point and the block of sums it reads at once), and must still write the one-machine
+    // bytes; below its bound it refuses.
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let job = |out: &Path| {
+        strings(&[
+            "irradiance",
+            &text(&cornell_path()),
+            "--samples",
+            "100000",
+            "--photons",
+            "1e5",
+            "--clip",
+            "off",
+            "--out",
+            &text(out),
+        ])
+    };
+    let single = d.join("single.csv");
+    detp_threads(2, &job(&single));
+    let parts = shards(
+        d,
+        "big",
+        &job(&d.join("unused.csv")),
+        8,
+        2,
+        &[5, 2, 7, 0, 1, 6, 3, 4],
+    );
+    let sums_bytes = 100_000u64 * 6 * 16 * 24;
+    let part_bytes: u64 = parts
+        .iter()
+        .map(|p| std::fs::metadata(p).unwrap().len())
+        .sum();
+    assert!(part_bytes > sums_bytes, "{part_bytes} B of parts");
+    let (merged, stats) = (d.join("merged.csv"), d.join("merged.json"));
+    let limit = 160_000_000;
+    assert!(limit < sums_bytes);
+    let mut args: Vec<String> = strings(&["--max-memory", &limit.to_string(), "merge"]);
+    args.extend(parts.iter().map(|p| text(p)));
+    args.extend(strings(&[
+        "--out",
+        &text(&merged),
+        "--stats",
+        &text(&stats),
+    ]));
+    detp_ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    same_bytes(&single, &merged);
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    let peak = stats["peak_memory_bytes"].as_u64().unwrap();
+    assert!(
+        peak < limit,
+        "the merge peaked at {peak} B, above --max-memory {limit} B"
+    );
+
+    let mut args: Vec<String> = strings(&["--max-memory", "100MB", "merge"]);
+    args.extend(parts.iter().map(|p| text(p)));
+    args.extend(strings(&["--out", &text(&d.join("refused.csv"))]));
+    let out = detp(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--max-memory"), "{stderr}");
+    assert!(!d.join("refused.csv").exists());
+}

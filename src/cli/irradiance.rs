@@ -5,8 +5,8 @@
 use super::commands::{build_bvh, load_scene};
 use super::{check_memory, progress, Failure};
 use detp::detp::points::{self, Points, Radius};
-use detp::estimate::partial::{job_digest, write_partial_file, PartialFile};
-use detp::estimate::{Estimate, Options, PhaseClock, Shard};
+use detp::estimate::partial::{job_digest, write_partial_file, OpenPartialFile};
+use detp::estimate::{Estimate, EstimateError, Options, PhaseClock, Shard};
 use glam::DVec3;
 use serde_json::json;
 use std::fmt::Write as _;
@@ -125,7 +125,7 @@ pub enum Sharding {
 
 /// The parts of a job, checked complete (one per shard, one job) by `detp merge`.
 pub struct Merged {
-    pub parts: Vec<(PathBuf, PartialFile)>,
+    pub parts: Vec<(PathBuf, OpenPartialFile)>,
 }
 
 /// What the estimate step gave: the estimate, or (for a shard) its part's statistics.
@@ -201,6 +201,40 @@ pub fn vertex_mesh(
         "give a longer --refine length",
     )?;
     Ok(Some(scene.refined(metres)))
+}
+
+/// Most bytes a merge holds of the parts' batch sums at once; less under a smaller
+/// `--max-memory`.
+const MERGE_BLOCK_BYTES: u64 = 64 << 20;
+/// What a merge holds per point besides the block, whatever the shard and batch counts:
+/// the points, the shared areas and direct light, the estimate and its outputs (about
+/// 830 B a point at 10⁵ Cornell points with 6 rings, measured, process included).
+const MERGE_BYTES_PER_POINT: u64 = 1024;
+/// A merge's memory with no points: the process, the scene, the parts' descriptions.
+const MERGE_FIXED_BYTES: u64 = 32 << 20;
+
+/// Points a merge reads of every part at a time: their sums as read, as numbers and as
+/// the run's batches gathered (three copies) within the block's bytes, at least 1;
+/// refused when even that would not fit in `memory_limit`.
+fn merge_block_points(
+    parts: &[(PathBuf, OpenPartialFile)],
+    memory_limit: u64,
+) -> Result<usize, Failure> {
+    let budget = MERGE_BLOCK_BYTES.min(memory_limit / 8);
+    let points = parts.first().map_or(0, |(_, f)| f.file.part.points) as u64;
+    let need = MERGE_FIXED_BYTES + MERGE_BYTES_PER_POINT * points + budget;
+    if need > memory_limit {
+        return Err(Failure::Input(format!(
+            "merging {points} points needs about {:.0} MB (32 MB, 1 KB a point and the block of sums read at a time), more than --max-memory {:.0} MB allows; nothing written",
+            need as f64 / 1e6,
+            memory_limit as f64 / 1e6
+        )));
+    }
+    let per_point: u64 = parts
+        .iter()
+        .map(|(_, f)| 3 * 24 * f.file.part.levels as u64 * f.held.len() as u64)
+        .sum();
+    Ok((budget / per_point.max(1)).max(1) as usize)
 }
 
 /// Peak resident memory of this process so far (Linux `VmHWM`), in bytes.
@@ -425,15 +459,24 @@ pub fn estimate(
         }
         Sharding::Merge(merged) => {
             let digest = job_digest(scene, pts, options, command);
-            if let Some((path, _)) = merged.parts.iter().find(|(_, f)| f.digest != digest) {
+            if let Some((path, _)) = merged.parts.iter().find(|(_, f)| f.file.digest != digest) {
                 return Err(Failure::Input(format!(
                     "{}: the job it records no longer gives these points and options (was the scene or a points file changed, or a different --out kind asked for?); nothing written",
                     path.display()
                 )));
             }
-            let parts: Vec<detp::estimate::Partial> =
-                merged.parts.iter().map(|(_, f)| f.part.clone()).collect();
-            detp::estimate::finish(&parts)
+            let parts: Vec<detp::estimate::Partial> = merged
+                .parts
+                .iter()
+                .map(|(_, f)| f.file.part.clone())
+                .collect();
+            let block = merge_block_points(&merged.parts, options.memory_limit)?;
+            detp::estimate::finish_in_blocks(&parts, block, &mut |i, points| {
+                merged.parts[i]
+                    .1
+                    .read_sums(points)
+                    .map_err(|e| EstimateError::Input(e.to_string()))
+            })
         }
     };
     bars.report(detp::estimate::Progress::End);

@@ -6,7 +6,7 @@
 use super::irradiance::Merged;
 use super::{execute_sharded, progress, Cli, Command, Failure};
 use clap::Parser;
-use detp::estimate::partial::{read_partial_file, PartialFile};
+use detp::estimate::partial::{open_partial_file, OpenPartialFile};
 use std::collections::HashMap;
 use std::path::PathBuf;
 
@@ -55,13 +55,13 @@ pub fn job_command(argv: &[String]) -> Vec<String> {
     )
 }
 
-fn read_all(paths: &[PathBuf]) -> Vec<(PathBuf, Result<PartialFile, String>)> {
+fn read_all(paths: &[PathBuf]) -> Vec<(PathBuf, Result<OpenPartialFile, String>)> {
     let bar = progress::bar(paths.len() as u64, "parts");
     bar.set_prefix("reading parts");
     let files = paths
         .iter()
         .map(|p| {
-            let file = read_partial_file(p).map_err(|e| e.to_string());
+            let file = open_partial_file(p).map_err(|e| e.to_string());
             bar.inc(1);
             (p.clone(), file)
         })
@@ -72,14 +72,14 @@ fn read_all(paths: &[PathBuf]) -> Vec<(PathBuf, Result<PartialFile, String>)> {
 
 /// The parts, refused unless they are one job's shards 0 … N−1, each once.
 fn complete_set(
-    files: Vec<(PathBuf, PartialFile)>,
-) -> Result<Vec<(PathBuf, PartialFile)>, Failure> {
+    files: Vec<(PathBuf, OpenPartialFile)>,
+) -> Result<Vec<(PathBuf, OpenPartialFile)>, Failure> {
     // The job is the one most parts belong to (the first file's on a tie, else the
     // larger key, so that the message never depends on hashing order).
     let mut votes: HashMap<(u64, u32, usize), usize> = HashMap::new();
     for (_, f) in &files {
         *votes
-            .entry((f.digest, f.part.shard.count, f.part.batches))
+            .entry((f.file.digest, f.file.part.shard.count, f.file.part.batches))
             .or_default() += 1;
     }
     let first = &files[0].1;
@@ -88,19 +88,24 @@ fn complete_set(
         .max_by_key(|(key, n)| {
             (
                 **n,
-                **key == (first.digest, first.part.shard.count, first.part.batches),
+                **key
+                    == (
+                        first.file.digest,
+                        first.file.part.shard.count,
+                        first.file.part.batches,
+                    ),
                 **key,
             )
         })
         .map(|(key, _)| *key)
         .expect("at least one part");
     for (path, f) in &files {
-        if (f.digest, f.part.shard.count, f.part.batches) != job {
+        if (f.file.digest, f.file.part.shard.count, f.file.part.batches) != job {
             return Err(Failure::Input(format!(
                 "{}: a part of another job (shard {} of job {:016x}; the others are of {} shards of job {:016x}); nothing written",
                 path.display(),
-                f.part.shard,
-                f.digest,
+                f.file.part.shard,
+                f.file.digest,
                 job.1,
                 job.0
             )));
@@ -109,13 +114,13 @@ fn complete_set(
     let count = job.1;
     let mut by_index: Vec<Option<&PathBuf>> = vec![None; count as usize];
     for (path, f) in &files {
-        let slot = &mut by_index[f.part.shard.index as usize];
+        let slot = &mut by_index[f.file.part.shard.index as usize];
         if let Some(other) = slot {
             return Err(Failure::Input(format!(
                 "{} and {} are both shard {}; give each shard once; nothing written",
                 other.display(),
                 path.display(),
-                f.part.shard
+                f.file.part.shard
             )));
         }
         *slot = Some(path);
@@ -139,7 +144,7 @@ fn complete_set(
         )));
     }
     let mut files = files;
-    files.sort_by_key(|(_, f)| f.part.shard.index);
+    files.sort_by_key(|(_, f)| f.file.part.shard.index);
     Ok(files)
 }
 
@@ -171,15 +176,14 @@ pub fn run(args: &MergeArgs, memory_limit: u64) -> Result<(), Failure> {
                 Ok(f) => println!(
                     "{}: shard {} of job {:016x}, batches {}, {} points: ok",
                     path.display(),
-                    f.part.shard,
-                    f.digest,
-                    f.part
-                        .sums
+                    f.file.part.shard,
+                    f.file.digest,
+                    f.held
                         .iter()
-                        .map(|(b, _)| b.to_string())
+                        .map(|b| b.to_string())
                         .collect::<Vec<_>>()
                         .join(","),
-                    f.part.points
+                    f.file.part.points
                 ),
                 Err(e) => {
                     damaged += 1;
@@ -203,7 +207,7 @@ pub fn run(args: &MergeArgs, memory_limit: u64) -> Result<(), Failure> {
         ));
     }
     let files = complete_set(files)?;
-    let line = merge_command(&files[0].1.command, args);
+    let line = merge_command(&files[0].1.file.command, args);
     let cli = Cli::try_parse_from(&line).map_err(|e| {
         Failure::Input(format!(
             "{}: the command it records does not parse ({})",

@@ -11,6 +11,7 @@ use crate::detp::batches::{self, BatchSums};
 use crate::detp::{IndexReport, Method};
 use glam::DVec3;
 use serde_json::json;
+use std::ops::Range;
 
 /// Each point's estimate from the batches done so far (areas per point and level; each
 /// photon's emitted power `photon_power`, W), with the direct light added to the
@@ -43,25 +44,107 @@ pub(super) fn combine(
 /// 0/1 is the whole run; the parts of shards 0/N … N−1/N give the same bits, since each
 /// batch's sums are the same numbers either way and are combined in the same order.
 pub fn finish(parts: &[Partial]) -> Result<Estimate, EstimateError> {
+    let first = shared_part(parts)?;
+    let sums = batches_in_order(
+        first,
+        parts
+            .iter()
+            .flat_map(|p| p.sums.iter().map(|(b, s)| (*b, s))),
+    )?;
+    let direct = direct_of_every_point(parts, first.points)?;
+    let areas = &first.shared.as_ref().expect("shared part").areas;
+    let estimates = combine(
+        &sums,
+        first.photon_power,
+        areas,
+        first.rule,
+        direct.as_ref(),
+    );
+    Ok(assemble(parts, first, sums.done(), estimates, direct))
+}
+
+/// [`finish`] for parts whose batch sums are read `block` points at a time:
+/// `read(i, points)` gives part i's `(b, power)` for those points, batch by batch. Each
+/// point's estimate depends on its own sums only, so the blocks give [`finish`]'s bits
+/// while only one block of every part is held.
+pub fn finish_in_blocks(
+    parts: &[Partial],
+    block: usize,
+    read: &mut dyn FnMut(usize, Range<usize>) -> Result<Vec<(usize, Vec<DVec3>)>, EstimateError>,
+) -> Result<Estimate, EstimateError> {
+    let first = shared_part(parts)?;
+    let direct = direct_of_every_point(parts, first.points)?;
+    let areas = &first.shared.as_ref().expect("shared part").areas;
+    let levels = first.levels;
+    let mut estimates = PointEstimates::default();
+    let mut done = None;
+    for start in (0..first.points).step_by(block.max(1)) {
+        let points = start..(start + block.max(1)).min(first.points);
+        let mut held = Vec::with_capacity(parts.len());
+        for i in 0..parts.len() {
+            held.push(read(i, points.clone())?);
+        }
+        let sums = batches_in_order(first, held.iter().flatten().map(|(b, s)| (*b, s)))?;
+        drop(held);
+        done = Some(sums.done());
+        let block_direct = direct.as_ref().map(|d| DirectLight {
+            irradiance: d.irradiance[points.clone()].to_vec(),
+            standard_error: d.standard_error[points.clone()].to_vec(),
+            ..DirectLight::default()
+        });
+        let block_estimates = combine(
+            &sums,
+            first.photon_power,
+            &areas[points.start * levels..points.end * levels],
+            first.rule,
+            block_direct.as_ref(),
+        );
+        estimates.irradiance.extend(block_estimates.irradiance);
+        estimates
+            .standard_error
+            .extend(block_estimates.standard_error);
+        estimates.bias.extend(block_estimates.bias);
+        estimates.level.extend(block_estimates.level);
+    }
+    let done = match done {
+        Some(done) => done,
+        // No points: the batches held still say how many were done.
+        None => batches_in_order(first, std::iter::empty())?.done(),
+    };
+    Ok(assemble(parts, first, done, estimates, direct))
+}
+
+/// The part that carries the shared per-point data (shard 0), after checking that every
+/// part counts the same points and radii.
+fn shared_part(parts: &[Partial]) -> Result<&Partial, EstimateError> {
     let Some(first) = parts.iter().find(|p| p.shared.is_some()) else {
         return Err(EstimateError::Internal(
             "no part carries the shared per-point data (shard 0)".into(),
         ));
     };
-    let shared = first.shared.as_ref().expect("found with shared data");
-    let sums = batches_in_order(parts, first)?;
-    let direct = direct_of_every_point(parts, first.points)?;
-    let mut estimates = combine(
-        &sums,
-        first.photon_power,
-        &shared.areas,
-        first.rule,
-        direct.as_ref(),
-    );
+    if parts
+        .iter()
+        .any(|p| p.levels != first.levels || p.points != first.points)
+    {
+        return Err(EstimateError::Internal(
+            "the parts count different points or radii".into(),
+        ));
+    }
+    Ok(first)
+}
+
+/// The estimate with its radii and statistics, from the points' estimates.
+fn assemble(
+    parts: &[Partial],
+    first: &Partial,
+    done: usize,
+    mut estimates: PointEstimates,
+    direct: Option<DirectLight>,
+) -> Estimate {
     if first.points == 0 {
         estimates = PointEstimates::default();
     }
-    let mut stats = run_stats(parts, first, &sums, &estimates);
+    let mut stats = run_stats(parts, first, done, &estimates);
     if let Some(d) = &direct {
         stats.insert(
             "direct".into(),
@@ -74,7 +157,7 @@ pub fn finish(parts: &[Partial]) -> Result<Estimate, EstimateError> {
         .iter()
         .map(|&l| first.radius / f32::from(1u16 << l))
         .collect();
-    Ok(Estimate {
+    Estimate {
         irradiance: estimates.irradiance,
         standard_error: estimates.standard_error,
         bias: estimates.bias,
@@ -83,7 +166,7 @@ pub fn finish(parts: &[Partial]) -> Result<Estimate, EstimateError> {
         radius: first.radius,
         notes: first.notes.clone(),
         stats,
-    })
+    }
 }
 
 /// The direct light of every point from the parts that lit them (each shard its points
@@ -137,22 +220,19 @@ fn direct_of_every_point(
     Ok(Some(whole))
 }
 
-/// The parts' batch sums, each batch once, in batch order (up to the first one missing).
-fn batches_in_order(parts: &[Partial], first: &Partial) -> Result<BatchSums, EstimateError> {
+/// The batch sums `held` (`(b, power)` from every part), each batch once, in batch order
+/// (up to the first one missing).
+fn batches_in_order<'a>(
+    first: &Partial,
+    held: impl Iterator<Item = (usize, &'a Vec<DVec3>)>,
+) -> Result<BatchSums, EstimateError> {
     let batches = first.batches;
     let mut by_batch: Vec<Option<&Vec<DVec3>>> = vec![None; batches];
-    for part in parts {
-        if part.levels != first.levels || part.points != first.points {
-            return Err(EstimateError::Internal(
-                "the parts count different points or radii".into(),
-            ));
-        }
-        for (b, power) in &part.sums {
-            if *b >= batches || by_batch[*b].replace(power).is_some() {
-                return Err(EstimateError::Internal(format!(
-                    "batch {b} is missing from or repeated in the parts"
-                )));
-            }
+    for (b, power) in held {
+        if b >= batches || by_batch[b].replace(power).is_some() {
+            return Err(EstimateError::Internal(format!(
+                "batch {b} is missing from or repeated in the parts"
+            )));
         }
     }
     let mut sums = BatchSums::new(batches, first.levels);
@@ -167,7 +247,7 @@ fn batches_in_order(parts: &[Partial], first: &Partial) -> Result<BatchSums, Est
 fn run_stats(
     parts: &[Partial],
     first: &Partial,
-    sums: &BatchSums,
+    done: usize,
     estimates: &PointEstimates,
 ) -> serde_json::Map<String, serde_json::Value> {
     let mut counts = PartCounts::default();
@@ -211,10 +291,10 @@ fn run_stats(
     if method == Method::Landing {
         stats.insert("landings_within_radius".into(), json!(counts.crossings));
     }
-    stats.insert("batches".into(), json!(sums.done()));
+    stats.insert("batches".into(), json!(done));
     stats.insert(
         "photons_used".into(),
-        json!(first.photons as f64 * sums.done() as f64 / first.batches as f64),
+        json!(first.photons as f64 * done as f64 / first.batches as f64),
     );
     stats.insert(
         "p95_relative_standard_error".into(),

@@ -58,7 +58,7 @@ use crate::detp::Method;
 use crate::embree::TriangleScene;
 use crate::scene::Scene;
 use direct::{DirectLight, DirectSamples};
-pub use finish::finish;
+pub use finish::{finish, finish_in_blocks};
 use glam::DVec3;
 pub use partial::{PartCounts, Partial, Shard, Shared};
 pub use plan::{

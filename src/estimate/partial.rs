@@ -333,18 +333,83 @@ impl Cursor<'_> {
     }
 }
 
-/// Reads a partial file, checking its size, checksum and contents.
+/// Bytes read at a time while a file's checksum is computed.
+const CHECK_CHUNK: usize = 1 << 20;
+
+/// An opened partial file: everything but its batch sums, which
+/// [`OpenPartialFile::read_sums`] reads a block of points at a time, so that a merge holds
+/// one block of every part instead of every part whole.
+#[derive(Debug)]
+pub struct OpenPartialFile {
+    /// The job and the part, with no sums read yet (`part.sums` empty).
+    pub file: PartialFile,
+    /// The batches the part holds, increasing.
+    pub held: Vec<usize>,
+    path: PathBuf,
+    /// Byte offset of the sums.
+    sums_at: u64,
+}
+
+impl OpenPartialFile {
+    /// Batch by batch held, the sums of `points` (each point's L rings): `(b, power)`.
+    pub fn read_sums(
+        &self,
+        points: std::ops::Range<usize>,
+    ) -> Result<Vec<(usize, Vec<DVec3>)>, PartialFileError> {
+        use std::io::{Read, Seek, SeekFrom};
+        let fail = |e: std::io::Error| PartialFileError {
+            path: self.path.clone(),
+            problem: format!("cannot read ({e})"),
+        };
+        let part = &self.file.part;
+        let row = 24 * part.levels as u64;
+        let batch_bytes = row * part.points as u64;
+        let mut f = std::fs::File::open(&self.path).map_err(fail)?;
+        let mut buffer = vec![0u8; (row as usize) * points.len()];
+        let mut out = Vec::with_capacity(self.held.len());
+        for (h, &b) in self.held.iter().enumerate() {
+            let at = self.sums_at + h as u64 * batch_bytes + row * points.start as u64;
+            f.seek(SeekFrom::Start(at)).map_err(fail)?;
+            f.read_exact(&mut buffer).map_err(fail)?;
+            let mut c = Cursor {
+                bytes: &buffer,
+                at: 0,
+            };
+            out.push((b, c.vectors(points.len() * part.levels)));
+        }
+        Ok(out)
+    }
+}
+
+/// Reads a partial file whole, checking its size, checksum and contents.
 pub fn read_partial_file(path: &Path) -> Result<PartialFile, PartialFileError> {
+    let open = open_partial_file(path)?;
+    let sums = open.read_sums(0..open.file.part.points)?;
+    let mut file = open.file;
+    file.part.sums = sums;
+    Ok(file)
+}
+
+/// Opens a partial file: checks its size against its header and its checksum (reading it
+/// through once, a chunk at a time), and reads all of it but the batch sums.
+pub fn open_partial_file(path: &Path) -> Result<OpenPartialFile, PartialFileError> {
+    use std::io::{Read, Seek, SeekFrom};
     let fail = |problem: String| PartialFileError {
         path: path.to_path_buf(),
         problem,
     };
-    let bytes = std::fs::read(path).map_err(|e| fail(format!("cannot read ({e})")))?;
-    if bytes.len() < HEADER_BYTES + 8 || &bytes[..8] != MAGIC {
+    let io = |e: std::io::Error| fail(format!("cannot read ({e})"));
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let size = f.metadata().map_err(io)?.len();
+    let mut header = [0u8; HEADER_BYTES];
+    if size < (HEADER_BYTES + 8) as u64
+        || f.read_exact(&mut header).is_err()
+        || &header[..8] != MAGIC
+    {
         return Err(fail("not a detp partial file (no DETPPART header)".into()));
     }
     let mut c = Cursor {
-        bytes: &bytes,
+        bytes: &header,
         at: 8,
     };
     let version = c.u32();
@@ -377,14 +442,24 @@ pub fn read_partial_file(path: &Path) -> Result<PartialFile, PartialFileError> {
         + if direct { 48 * u128::from(owned) } else { 0 }
         + 8;
     let levels_valid = (1..=MAX_LEVELS as u32).contains(&levels) && reserved == 0;
-    if expected != bytes.len() as u128 || flags > 7 || !levels_valid {
+    if expected != u128::from(size) || flags > 7 || !levels_valid {
         return Err(fail(format!(
-            "damaged or truncated: the header implies {expected} bytes, the file has {}",
-            bytes.len()
+            "damaged or truncated: the header implies {expected} bytes, the file has {size}"
         )));
     }
-    let (body, tail) = bytes.split_at(bytes.len() - 8);
-    if xxhash_rust::xxh3::xxh3_64(body).to_le_bytes() != tail {
+    let mut hasher = xxhash_rust::xxh3::Xxh3::new();
+    hasher.update(&header);
+    let mut chunk = vec![0u8; CHECK_CHUNK];
+    let mut left = size - HEADER_BYTES as u64 - 8;
+    while left > 0 {
+        let n = left.min(CHECK_CHUNK as u64) as usize;
+        f.read_exact(&mut chunk[..n]).map_err(io)?;
+        hasher.update(&chunk[..n]);
+        left -= n as u64;
+    }
+    let mut tail = [0u8; 8];
+    f.read_exact(&mut tail).map_err(io)?;
+    if hasher.digest().to_le_bytes() != tail {
         return Err(fail("damaged: the checksum does not match".into()));
     }
     if count == 0 || index >= count || batches < 2 || held as usize > batches {
@@ -394,6 +469,25 @@ pub fn read_partial_file(path: &Path) -> Result<PartialFile, PartialFileError> {
     }
     let points = points as usize;
     let levels = levels as usize;
+    // Everything before the sums, then everything after them.
+    let read_at = |f: &mut std::fs::File, at: u64, n: usize| -> Result<Vec<u8>, PartialFileError> {
+        let mut bytes = vec![0u8; n];
+        f.seek(SeekFrom::Start(at)).map_err(io)?;
+        f.read_exact(&mut bytes).map_err(io)?;
+        Ok(bytes)
+    };
+    let front = read_at(
+        &mut f,
+        HEADER_BYTES as u64,
+        described as usize + 4 * held as usize,
+    )?;
+    let sums_at = HEADER_BYTES as u64 + described + 4 * held;
+    let back_at = sums_at + held * 24 * slots as u64;
+    let back = read_at(&mut f, back_at, (size - 8 - back_at) as usize)?;
+    let mut c = Cursor {
+        bytes: &front,
+        at: 0,
+    };
     let text = c.take(described as usize);
     let d: serde_json::Value =
         serde_json::from_slice(text).map_err(|e| fail(format!("damaged description ({e})")))?;
@@ -427,10 +521,10 @@ pub fn read_partial_file(path: &Path) -> Result<PartialFile, PartialFileError> {
         }
         held_batches.push(b);
     }
-    let sums = held_batches
-        .into_iter()
-        .map(|b| (b, c.vectors(points * levels)))
-        .collect();
+    let mut c = Cursor {
+        bytes: &back,
+        at: 0,
+    };
     let shared = shared.then(|| Shared {
         areas: (0..points * levels).map(|_| c.f64()).collect(),
     });
@@ -471,12 +565,17 @@ pub fn read_partial_file(path: &Path) -> Result<PartialFile, PartialFileError> {
         phases: object("phases")?,
         shared,
         direct,
-        sums,
+        sums: Vec::new(),
     };
-    Ok(PartialFile {
-        digest,
-        command,
-        part,
+    Ok(OpenPartialFile {
+        file: PartialFile {
+            digest,
+            command,
+            part,
+        },
+        held: held_batches,
+        path: path.to_path_buf(),
+        sums_at,
     })
 }
 
