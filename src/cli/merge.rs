@@ -174,7 +174,7 @@ pub fn run(args: &MergeArgs, memory_limit: u64) -> Result<(), Failure> {
         for (path, file) in &read {
             match file {
                 Ok(f) => println!(
-                    "{}: shard {} of job {:016x}, batches {}, {} points: ok",
+                    "{}: shard {} of job {:016x}, batches {}, {} points, traced by {}: ok",
                     path.display(),
                     f.file.part.shard,
                     f.file.digest,
@@ -183,7 +183,8 @@ pub fn run(args: &MergeArgs, memory_limit: u64) -> Result<(), Failure> {
                         .map(|b| b.to_string())
                         .collect::<Vec<_>>()
                         .join(","),
-                    f.file.part.points
+                    f.file.part.points,
+                    f.file.part.kernels
                 ),
                 Err(e) => {
                     damaged += 1;
@@ -207,6 +208,16 @@ pub fn run(args: &MergeArgs, memory_limit: u64) -> Result<(), Failure> {
         ));
     }
     let files = complete_set(files)?;
+    let kernels: std::collections::BTreeSet<&str> = files
+        .iter()
+        .map(|(_, f)| f.file.part.kernels.as_str())
+        .collect();
+    if kernels.len() > 1 {
+        println!(
+            "the parts were traced by different Embree kernels ({}): detp computes every hit in its own arithmetic, so they agree but where a ray meets an edge shared by two triangles within rounding (about one photon in 10⁵ to 10⁶; docs/cluster-runs.md)",
+            kernels.into_iter().collect::<Vec<_>>().join("; ")
+        );
+    }
     let line = merge_command(&files[0].1.file.command, args);
     let cli = Cli::try_parse_from(&line).map_err(|e| {
         Failure::Input(format!(

@@ -17,7 +17,13 @@ use std::path::PathBuf;
 
 /// Global illumination by Density Estimation on the Tangent Plane, with Intel Embree.
 #[derive(Parser)]
-#[command(name = "detp", version, about, long_about = None)]
+#[command(
+    name = "detp",
+    version,
+    about,
+    long_about = None,
+    after_help = "Environment: DETP_EMBREE_CONFIG, when set, is passed to Embree's device as its config string: e.g. isa=sse4.2 forces Embree's SSE4.2 kernels (sse2, sse4.2, avx, avx2 or avx512; any other isa= is refused). Results do not depend on the kernels but for rare ties at triangle edges (docs/cluster-runs.md)"
+)]
 struct Cli {
     /// Worker threads (default: every core). Results do not depend on it.
     #[arg(long, global = true, value_name = "N")]

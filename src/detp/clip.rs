@@ -116,7 +116,10 @@ impl DiscSupport {
                         None => disc.radius,
                     };
                     let raised = (cos_raise * along + sin_raise * disc.normal).normalize();
-                    if let Some(hit) = bvh.intersect(origin, raised, 0.0, reach / cos_raise) {
+                    // Short of the reach: a wall that stopped the sector ray stands at
+                    // exactly its end, where the kernels' last bit would decide.
+                    let raised_end = reach / cos_raise * RAISED_END_SHARE;
+                    if let Some(hit) = bvh.intersect(origin, raised, 0.0, raised_end) {
                         reach = reach.min(hit.t * cos_raise);
                     }
                     reach = surface_extent(bvh, origin, disc, along, reach, &mut rays);
@@ -282,6 +285,11 @@ fn covered_from_behind(scene: &Scene, bvh: &TriangleScene, origin: Vec3, normal:
 const SURFACE_PROBES: u32 = 4;
 /// Bisections between the last probe that found the surface and the first that did not.
 const SURFACE_BISECTIONS: u32 = 3;
+/// How far the raised ray runs, as a share of the way to where it has gone the sector's
+/// reach along the plane: it looks for a roof nearer than the wall the sector ray met.
+const RAISED_END_SHARE: f32 = 1.0 - 1.0 / 1024.0;
+/// Where the last surface probe goes, as a share of the sector's reach.
+const LAST_PROBE_SHARE: f32 = 1.0 - 1.0 / 256.0;
 /// How far below the tangent plane, per unit of distance along it, the surface may fall
 /// away and still count as under the disc (a slope of 14°: curved surfaces stay whole).
 const SURFACE_DROP: f32 = 0.25;
@@ -311,7 +319,14 @@ fn surface_extent(
     };
     let step = reach / SURFACE_PROBES as f32;
     for probe in 1..=SURFACE_PROBES {
-        let at = step * probe as f32;
+        // The last probe stops short of the reach: where the sector ray met a wall standing
+        // on the surface, a ray down at exactly that distance grazes the wall's foot, the
+        // edge both share, which Embree's kernels answer differently by the last bit.
+        let at = if probe == SURFACE_PROBES {
+            reach * LAST_PROBE_SHARE
+        } else {
+            step * probe as f32
+        };
         if !found(at, rays) {
             let (mut inside, mut outside) = (at - step, at);
             for _ in 0..SURFACE_BISECTIONS {

@@ -263,6 +263,37 @@ impl Device {
         .map(|(width, _)| width)
     }
 
+    /// Which of Embree's kernel sets this device traces with: the `isa=` of
+    /// [`CONFIG_VARIABLE`] when set, else the widest this CPU runs (Embree picks by the
+    /// CPU), with the library's version, e.g. `Embree 3.13.5, avx2`. Parts of a sharded run
+    /// record it, so that a merge can say when its shards ran different kernels.
+    pub fn kernels(&self) -> String {
+        let configured = std::env::var(CONFIG_VARIABLE).ok().and_then(|c| {
+            c.split(',').find_map(|s| {
+                let (key, value) = s.split_once('=')?;
+                (key.trim() == "isa").then(|| value.trim().to_string())
+            })
+        });
+        let detected = if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+        {
+            "avx512"
+        } else if std::arch::is_x86_feature_detected!("avx2") {
+            "avx2"
+        } else if std::arch::is_x86_feature_detected!("avx") {
+            "avx"
+        } else if std::arch::is_x86_feature_detected!("sse4.2") {
+            "sse4.2"
+        } else {
+            "sse2"
+        };
+        format!(
+            "Embree {}, {}",
+            self.version_string(),
+            configured.as_deref().unwrap_or(detected)
+        )
+    }
+
     /// Bytes Embree holds on this device now (its memory monitor's running total): BVHs,
     /// buffers and build scratch.
     pub fn memory_bytes(&self) -> u64 {

@@ -93,7 +93,15 @@ pub(super) fn trace_batches(
     }
     progress(Progress::End);
     plan.phases.lap("trace_and_query_seconds");
-    Ok(into_partial(plan, run, shard, options, points.len()))
+    let kernels = bvh.device().kernels();
+    Ok(into_partial(
+        plan,
+        run,
+        shard,
+        options,
+        points.len(),
+        kernels,
+    ))
 }
 
 /// Batches traced straight into the disc BVH: no ray is stored.
@@ -218,6 +226,7 @@ fn into_partial(
     shard: Shard,
     options: &Options,
     points: usize,
+    kernels: String,
 ) -> Partial {
     let mut counts = run.counts;
     counts.photons_traced = run.traced.photons;
@@ -238,6 +247,7 @@ fn into_partial(
         photon_power: plan.photon_power,
         streamed: plan.stream,
         from_ray_file: plan.file_rays.is_some(),
+        kernels,
         notes: plan.notes,
         setup_stats: plan.stats,
         counts,

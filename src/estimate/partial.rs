@@ -24,7 +24,7 @@
 //! | 48 | 4 | nested radii L a disc counts at (u32, 1 to 8) |
 //! | 52 | 4 | 0 (reserved) |
 //! | 56 | 8 | description size m in bytes (u64) |
-//! | 64 | m | description, JSON: the command to rerun, photons, method, radius, notes, statistics, counts, phase times |
+//! | 64 | m | description, JSON: the command to rerun, photons, method, radius, the Embree kernels that traced it, notes, statistics, counts, phase times |
 //! | 64 + m | 4h | the batches held (u32 each, increasing) |
 //! | … | 24 P L h | per batch held, per point and ring: Σ power of the crossing segments r, g, b (f64, W) |
 //! | … | 8 P L | with bit 0: each point's support area per level (f64, m²) |
@@ -149,6 +149,8 @@ pub struct Partial {
     pub photon_power: DVec3,
     pub streamed: bool,
     pub from_ray_file: bool,
+    /// The Embree kernels that traced it ([`crate::embree::Device::kernels`]).
+    pub kernels: String,
     pub notes: Vec<String>,
     /// Statistics fixed before tracing.
     pub setup_stats: serde_json::Map<String, serde_json::Value>,
@@ -250,6 +252,7 @@ pub fn write_partial_file(
         "photon_power_w": part.photon_power.to_array(),
         "streamed": part.streamed,
         "from_ray_file": part.from_ray_file,
+        "kernels": part.kernels,
         "notes": part.notes,
         "setup_stats": part.setup_stats,
         "counts": [part.counts.tests, part.counts.crossings, part.counts.photons_traced,
@@ -558,6 +561,10 @@ pub fn open_partial_file(path: &Path) -> Result<OpenPartialFile, PartialFileErro
         from_ray_file: d["from_ray_file"]
             .as_bool()
             .ok_or_else(|| bad("from_ray_file"))?,
+        kernels: d["kernels"]
+            .as_str()
+            .ok_or_else(|| bad("kernels"))?
+            .to_string(),
         notes: serde_json::from_value(d["notes"].clone()).map_err(|_| bad("notes"))?,
         setup_stats: object("setup_stats")?,
         counts,
