@@ -63,6 +63,9 @@ pub fn finish(parts: &[Partial]) -> Result<Estimate, EstimateError> {
     Ok(assemble(parts, first, sums.done(), estimates, direct))
 }
 
+/// One part's batch sums of some points: `(b, power)` per batch held, point-major rings.
+pub type HeldSums = Vec<(usize, Vec<DVec3>)>;
+
 /// [`finish`] for parts whose batch sums are read `block` points at a time:
 /// `read(i, points)` gives part i's `(b, power)` for those points, batch by batch. Each
 /// point's estimate depends on its own sums only, so the blocks give [`finish`]'s bits
@@ -70,7 +73,7 @@ pub fn finish(parts: &[Partial]) -> Result<Estimate, EstimateError> {
 pub fn finish_in_blocks(
     parts: &[Partial],
     block: usize,
-    read: &mut dyn FnMut(usize, Range<usize>) -> Result<Vec<(usize, Vec<DVec3>)>, EstimateError>,
+    read: &mut dyn FnMut(usize, Range<usize>) -> Result<HeldSums, EstimateError>,
 ) -> Result<Estimate, EstimateError> {
     let first = shared_part(parts)?;
     let direct = direct_of_every_point(parts, first.points)?;
