@@ -251,10 +251,83 @@ impl DiscSupport {
         // same normal.
         let (t, b) = orthonormal_basis(disc.normal);
         let p = Vec3::new(px, py, pz);
-        let angle = p.dot(b).atan2(p.dot(t));
         let k = self.sectors as usize;
-        let sector = (((angle + PI) * (k as f32 / (2.0 * PI))) as usize).min(k - 1);
+        let sector = sector_of(p.dot(t), p.dot(b), k);
         (r2 <= self.free_squared[index * k + sector]).then_some(ring)
+    }
+}
+
+/// The sector of `k` that the in-plane direction (x, y) lies in: ⌊(atan2(y, x) + π)·k/2π⌋
+/// in f32, at most k − 1 — the sectors the clipping rays were cast through, by the exact
+/// f32 expression that has always decided them.
+///
+/// `atan2f` dominated the support test, so the sector comes first from a polynomial
+/// arctangent ([`approximate_atan2`], off by under [`ATAN_ERROR`] rad): away from a
+/// sector boundary by more than what that error and both expressions' rounding can move
+/// the value (a margin of [`SECTOR_MARGIN`]·k sectors, about 1/1600 of a sector at 32
+/// sectors), both give the same ⌊·⌋; nearer a boundary, and for any direction the
+/// polynomial cannot place (zero, NaN), the exact expression decides. So the answer is
+/// always [`exact_sector`]'s; only its cost changes.
+#[inline]
+fn sector_of(x: f32, y: f32, k: usize) -> usize {
+    let scale = k as f32 / (2.0 * PI);
+    let value = (approximate_atan2(y, x) + PI) * scale;
+    let margin = SECTOR_MARGIN * k as f32;
+    let whole = value.floor();
+    let fraction = value - whole;
+    // Every comparison is false for NaN (the zero direction gives one), which falls
+    // through to the exact expression, as do the two ends of the range (−π and π, where
+    // atan2's sign of zero decides) and infinite or NaN components, which the polynomial's
+    // min and max would hide.
+    let finite = x.abs() + y.abs() < f32::INFINITY;
+    if finite && fraction > margin && fraction < 1.0 - margin && whole >= 0.0 && whole < k as f32 {
+        whole as usize
+    } else {
+        exact_sector(x, y, k)
+    }
+}
+
+/// The sector by `atan2f`: the definition [`sector_of`] reproduces.
+#[inline(never)]
+fn exact_sector(x: f32, y: f32, k: usize) -> usize {
+    let angle = y.atan2(x);
+    (((angle + PI) * (k as f32 / (2.0 * PI))) as usize).min(k - 1)
+}
+
+/// Bound on |[`approximate_atan2`] − atan2| in radians, with room to spare: the polynomial's
+/// error with its f32 rounding is under a quarter of it (checked at 2·10⁶ angles in the
+/// tests).
+const ATAN_ERROR: f32 = 1e-5;
+
+/// Margin per sector count, in sectors (about 1.9·10⁻⁵): what the two expressions can
+/// differ by is [`ATAN_ERROR`]·k/2π (the polynomial) plus atan2f's ulp of π, the rounding
+/// of each + π (half an ulp of 2π) times k/2π, and of each product (half an ulp of a value
+/// below k): under 2·10⁻⁶·k in all, a tenth of k·[`SECTOR_MARGIN`].
+const SECTOR_MARGIN: f32 = 12.0 * ATAN_ERROR / (2.0 * PI);
+
+/// atan2(y, x) in (−π, π] from a degree-11 odd minimax polynomial of atan on [0, 1]
+/// (error under [`ATAN_ERROR`]); exact at neither end, which [`sector_of`] leaves to
+/// atan2f.
+#[inline(always)]
+fn approximate_atan2(y: f32, x: f32) -> f32 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let a = ax.min(ay) / ax.max(ay);
+    let s = a * a;
+    let mut r = a
+        * (0.999_977_26
+            + s * (-0.332_623_47
+                + s * (0.193_543_46
+                    + s * (-0.116_432_87 + s * (0.052_653_32 + s * -0.011_721_2)))));
+    if ay > ax {
+        r = std::f32::consts::FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    if y < 0.0 {
+        -r
+    } else {
+        r
     }
 }
 
@@ -347,6 +420,93 @@ mod tests {
         let support = DiscSupport::whole(&[disc]);
         assert!(support.admits(0, &disc, Vec3::new(0.4, 1.0, 0.0), -Vec3::Y));
         assert_eq!(support.areas()[0], std::f64::consts::PI * 0.25);
+    }
+
+    /// Directions at angle `theta` (f64) with lengths over many magnitudes.
+    fn directions_at(theta: f64, out: &mut Vec<(f32, f32)>) {
+        for scale in [1e-30f64, 1e-6, 0.37, 1.0, 2.5e3, 1e30] {
+            out.push(((theta.cos() * scale) as f32, (theta.sin() * scale) as f32));
+        }
+    }
+
+    #[test]
+    fn sector_lookup_gives_atan2fs_sector_for_every_direction() {
+        let mut rng = crate::photon::PhotonRng::for_photon(2024, 0);
+        let specials = [
+            0.0f32,
+            -0.0,
+            1e-40,
+            -1e-40,
+            1.0,
+            -1.0,
+            f32::MAX,
+            f32::INFINITY,
+        ];
+        let mut fast = 0u64;
+        let mut total = 0u64;
+        for k in [1usize, 2, 3, 4, 7, 8, 16, 32, 64, 100, 1024] {
+            let mut dirs = Vec::new();
+            for &x in specials
+                .iter()
+                .chain(&[-f32::MAX, f32::NEG_INFINITY, f32::NAN])
+            {
+                for &y in specials
+                    .iter()
+                    .chain(&[-f32::MAX, f32::NEG_INFINITY, f32::NAN])
+                {
+                    dirs.push((x, y));
+                }
+            }
+            let width = std::f64::consts::TAU / k as f64;
+            let margin = f64::from(SECTOR_MARGIN) * k as f64;
+            for j in 0..=k {
+                let boundary = -std::f64::consts::PI + j as f64 * width;
+                // On the boundary, a few ulps either side of it, and just outside the band
+                // where the exact expression decides (the fast path's closest calls).
+                for step in -4i32..=4 {
+                    let (x, y) = (boundary.cos() as f32, boundary.sin() as f32);
+                    dirs.push((x, f32::from_bits((y.to_bits() as i32 + step) as u32)));
+                    dirs.push((f32::from_bits((x.to_bits() as i32 + step) as u32), y));
+                }
+                for f in [1.01, 1.5, 2.0, 3.0] {
+                    directions_at(boundary + f * margin * width, &mut dirs);
+                    directions_at(boundary - f * margin * width, &mut dirs);
+                }
+            }
+            for _ in 0..200_000 {
+                let theta = (f64::from(rng.uniform()) * 2.0 - 1.0) * std::f64::consts::PI;
+                let length = 10f64.powf(f64::from(rng.uniform()) * 12.0 - 6.0);
+                dirs.push(((theta.cos() * length) as f32, (theta.sin() * length) as f32));
+            }
+            for (x, y) in dirs {
+                let want = exact_sector(x, y, k);
+                assert_eq!(sector_of(x, y, k), want, "k {k}, direction ({x:e}, {y:e})");
+                let value = (approximate_atan2(y, x) + PI) * (k as f32 / (2.0 * PI));
+                let fraction = value - value.floor();
+                total += 1;
+                fast += u64::from(fraction > SECTOR_MARGIN * k as f32);
+            }
+        }
+        // The cheap path decides nearly every direction (else the lookup gains nothing).
+        assert!(fast as f64 > 0.95 * total as f64, "{fast} of {total}");
+    }
+
+    #[test]
+    fn polynomial_arctangent_is_within_its_stated_error() {
+        let mut worst = 0.0f64;
+        for i in 0..2_000_001u32 {
+            let theta = -std::f64::consts::PI + f64::from(i) * std::f64::consts::TAU / 2e6;
+            let (x, y) = (theta.cos() as f32, theta.sin() as f32);
+            let truth = f64::from(y).atan2(f64::from(x));
+            let mut error = (f64::from(approximate_atan2(y, x)) - truth).abs();
+            // ±π are one angle.
+            error = error.min(std::f64::consts::TAU - error);
+            worst = worst.max(error);
+        }
+        assert!(
+            worst < f64::from(ATAN_ERROR) / 4.0,
+            "worst error {worst:e} rad"
+        );
     }
 
     #[test]
