@@ -14,7 +14,7 @@ mod common;
 use common::*;
 use detp::detp::clip::DiscSupport;
 use detp::detp::{disc_index, estimate, points, Method, MethodSettings};
-use detp::embree::{Device, DiscScene, TriangleScene};
+use detp::embree::{Device, TriangleScene};
 use detp::geom::Disc;
 use detp::photon::{trace_photons, trace_subset, PhotonSubset, RaySet, TraceSettings, Tracer};
 use detp::scene::Scene;
@@ -205,7 +205,6 @@ fn streaming_disc_embree_equals_stored_rays_at_any_thread_count() {
     };
     let discs = points::samples(&scene, 500, 1).discs(0.02 * scene.bounds.diagonal());
     let device = Device::new().unwrap();
-    let disc_scene = DiscScene::new(&device, discs.clone()).unwrap();
     let (all_rays, _) = trace_photons(&tracer, &settings, &|_| {});
     for (min_depth, support) in [
         (0, DiscSupport::whole(&discs)),
@@ -221,7 +220,8 @@ fn streaming_disc_embree_equals_stored_rays_at_any_thread_count() {
         } else {
             assert!(rays.iter().all(|s| s.depth >= 1) && !rays.is_empty());
         }
-        let stored = disc_index::estimate(&rays, &disc_scene, &support, false);
+        let index = disc_index::DiscIndex::new(&device, &discs, &support).unwrap();
+        let stored = disc_index::estimate(&rays, &index, false);
         for threads in [1, 2] {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
@@ -231,8 +231,7 @@ fn streaming_disc_embree_equals_stored_rays_at_any_thread_count() {
                 disc_index::estimate_streaming(
                     &tracer,
                     &settings,
-                    &disc_scene,
-                    &support,
+                    &index,
                     subset,
                     min_depth,
                     &|_| {},

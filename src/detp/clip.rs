@@ -183,6 +183,37 @@ impl DiscSupport {
         self
     }
 
+    /// The same supports for the discs reordered: disc i of the result is disc `order[i]`
+    /// of this one (`order` a permutation of the discs).
+    pub fn permuted(&self, order: &[u32]) -> DiscSupport {
+        let k = self.sectors as usize;
+        let gather = |values: &[f32], per: usize| -> Vec<f32> {
+            order
+                .iter()
+                .flat_map(|&d| &values[d as usize * per..(d as usize + 1) * per])
+                .copied()
+                .collect()
+        };
+        DiscSupport {
+            sectors: self.sectors,
+            levels: self.levels,
+            free_squared: gather(&self.free_squared, k),
+            inner_squared: if k == 0 {
+                Vec::new()
+            } else {
+                gather(&self.inner_squared, 1)
+            },
+            areas: order
+                .iter()
+                .flat_map(|&d| {
+                    &self.areas[d as usize * self.levels..(d as usize + 1) * self.levels]
+                })
+                .copied()
+                .collect(),
+            rays_cast: self.rays_cast,
+        }
+    }
+
     /// Sectors per disc (0: whole discs).
     pub fn sectors(&self) -> u32 {
         self.sectors

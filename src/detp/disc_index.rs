@@ -1,6 +1,12 @@
 //! Disc indexing in Embree (paper §2.3): the discs are user geometry in a second BVH and
 //! every segment is traced through it, adding its power to every disc it crosses.
 //!
+//! The index holds the discs, their supports and their sums in Z-order ([`DiscIndex`]): a
+//! segment's candidates are discs near one another, so in Z-order their data share cache
+//! lines instead of each costing a miss, as the caller's order (sampled points are in
+//! random order) would. Every sum is the same sum in the same order whatever the discs'
+//! order, and is handed back in the caller's order.
+//!
 //! With stored rays, segments are taken in fixed blocks; with streaming, straight from
 //! photon tracing in the tracer's fixed photon chunks, so no ray is stored and memory is
 //! O(nP). Either way each work item produces its crossings in segment order and items are
@@ -8,11 +14,68 @@
 //! result is the same at any thread count, and the same as the point-major methods'.
 
 use super::clip::DiscSupport;
-use super::{apply_in_segment_order, slot, Crossings, SEGMENT_BLOCK};
-use crate::embree::DiscScene;
+use super::{apply_in_segment_order, morton, slot, Crossings, SEGMENT_BLOCK};
+use crate::embree::{Device, DiscScene, EmbreeError};
+use crate::geom::disc::Disc;
 use crate::photon::{PhotonSubset, RaySet, TraceSettings, TraceStats, Tracer, TRACE_CHUNK};
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 use rayon::prelude::*;
+
+/// The discs' BVH, with the discs and their supports in Z-order.
+pub struct DiscIndex {
+    /// The discs in Z-order.
+    scene: DiscScene,
+    /// The supports in the same order.
+    support: DiscSupport,
+    /// `order[i]`: the caller's index of Z-order disc i.
+    order: Vec<u32>,
+}
+
+impl DiscIndex {
+    /// The BVH over `discs` with their supports `support` (in the same order).
+    pub fn new(
+        device: &Device,
+        discs: &[Disc],
+        support: &DiscSupport,
+    ) -> Result<DiscIndex, EmbreeError> {
+        let centres: Vec<Vec3> = discs.iter().map(|d| d.centre).collect();
+        let order = morton::order(&centres);
+        let sorted = order.iter().map(|&d| discs[d as usize]).collect();
+        Ok(DiscIndex {
+            scene: DiscScene::new(device, sorted)?,
+            support: support.permuted(&order),
+            order,
+        })
+    }
+
+    /// Discs indexed.
+    pub fn len(&self) -> usize {
+        self.order.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.order.is_empty()
+    }
+
+    /// Ring sums kept in Z-order, handed back in the caller's order; pairs name the
+    /// caller's discs.
+    fn into_callers_order(&self, mut sorted: Crossings) -> Crossings {
+        let levels = sorted.levels;
+        let mut power = vec![DVec3::ZERO; sorted.power.len()];
+        for (i, &d) in self.order.iter().enumerate() {
+            let d = d as usize;
+            power[d * levels..(d + 1) * levels]
+                .copy_from_slice(&sorted.power[i * levels..(i + 1) * levels]);
+        }
+        sorted.power = power;
+        if let Some(pairs) = &mut sorted.pairs {
+            for pair in pairs {
+                pair.1 = self.order[pair.1 as usize];
+            }
+        }
+        sorted
+    }
+}
 
 /// Work items handled in parallel before their lists are applied: a few per thread, which
 /// bounds the memory held in crossing lists to O(threads × item × crossings per segment).
@@ -21,12 +84,9 @@ fn window() -> usize {
     4 * rayon::current_num_threads()
 }
 
-pub fn estimate(
-    rays: &RaySet,
-    scene: &DiscScene,
-    support: &DiscSupport,
-    record_pairs: bool,
-) -> Crossings {
+/// The crossings of stored `rays` with the indexed discs' supports.
+pub fn estimate(rays: &RaySet, index: &DiscIndex, record_pairs: bool) -> Crossings {
+    let (scene, support) = (&index.scene, &index.support);
     let levels = support.levels();
     let mut out = Crossings::empty(scene.discs().len(), levels, record_pairs);
     let discs = scene.discs();
@@ -59,7 +119,7 @@ pub fn estimate(
         }
         apply_in_segment_order(applied, rays, &mut out);
     }
-    out
+    index.into_callers_order(out)
 }
 
 /// One photon chunk's crossings (slot, segment power) in segment order, its ray–disc
@@ -72,12 +132,12 @@ type StreamedChunk = (Vec<(u32, Vec3)>, u64, TraceStats);
 pub fn estimate_streaming(
     tracer: &Tracer,
     settings: &TraceSettings,
-    scene: &DiscScene,
-    support: &DiscSupport,
+    index: &DiscIndex,
     subset: PhotonSubset,
     min_depth: u8,
     progress: &(dyn Fn(u64) + Sync),
 ) -> (Crossings, TraceStats) {
+    let (scene, support) = (&index.scene, &index.support);
     let discs = scene.discs();
     let levels = support.levels();
     let mut out = Crossings::empty(discs.len(), levels, false);
@@ -124,5 +184,5 @@ pub fn estimate_streaming(
             }
         }
     }
-    (out, trace_stats)
+    (index.into_callers_order(out), trace_stats)
 }

@@ -31,7 +31,7 @@ pub mod select;
 pub mod snap;
 pub mod sphere_cache;
 
-use crate::embree::{Device, DiscScene, EmbreeError};
+use crate::embree::{Device, EmbreeError};
 use crate::geom::disc::Disc;
 use crate::photon::RaySet;
 use glam::DVec3;
@@ -216,7 +216,7 @@ pub struct BuiltMethod<'a> {
 enum MethodIndex<'a> {
     Raw(&'a [Disc]),
     SphereCache(&'a [Disc], sphere_cache::SphereCacheSettings),
-    DiscEmbree(DiscScene),
+    DiscEmbree(disc_index::DiscIndex),
     DiscOctree(&'a [Disc], octree::Octree),
 }
 
@@ -237,7 +237,9 @@ impl<'a> BuiltMethod<'a> {
                     scene_radius: settings.scene_radius,
                 },
             ),
-            Method::DiscEmbree => MethodIndex::DiscEmbree(DiscScene::new(device, discs.to_vec())?),
+            Method::DiscEmbree => {
+                MethodIndex::DiscEmbree(disc_index::DiscIndex::new(device, discs, support)?)
+            }
             Method::DiscOctree => {
                 MethodIndex::DiscOctree(discs, octree::Octree::build(discs, settings.octree_depth))
             }
@@ -262,11 +264,9 @@ impl<'a> BuiltMethod<'a> {
                 let (c, stats) = sphere_cache::estimate(rays, discs, cache, support, record_pairs);
                 (c, IndexReport::SphereCache(stats))
             }
-            MethodIndex::DiscEmbree(scene) => (
-                disc_index::estimate(rays, scene, support, record_pairs),
-                IndexReport::DiscEmbree {
-                    discs: scene.discs().len(),
-                },
+            MethodIndex::DiscEmbree(index) => (
+                disc_index::estimate(rays, index, record_pairs),
+                IndexReport::DiscEmbree { discs: index.len() },
             ),
             MethodIndex::DiscOctree(discs, tree) => {
                 let report = IndexReport::DiscOctree {

@@ -13,7 +13,7 @@ use crate::detp::landing::LandingTree;
 use crate::detp::photon_map::PhotonMap;
 use crate::detp::points::Points;
 use crate::detp::{disc_index, BuiltMethod, Method, MethodSettings};
-use crate::embree::{DiscScene, TriangleScene};
+use crate::embree::TriangleScene;
 use crate::photon::{trace_subset_into, RaySet, TraceStats};
 use crate::scene::Scene;
 use glam::DVec3;
@@ -105,15 +105,14 @@ fn streamed_batches(
     run: &mut BatchRun,
     advance: &(dyn Fn(u64) + Sync),
 ) -> Result<(), EstimateError> {
-    let disc_scene = DiscScene::new(bvh.device(), plan.discs.clone())
+    let index = disc_index::DiscIndex::new(bvh.device(), &plan.discs, &plan.support)
         .map_err(|e| EstimateError::Internal(e.to_string()))?;
     plan.phases.lap("index_build_seconds");
     for &b in mine {
         let (c, t) = disc_index::estimate_streaming(
             &plan.tracer,
             &plan.settings,
-            &disc_scene,
-            &plan.support,
+            &index,
             batches::subset(b, options.batches),
             plan.depth_from,
             advance,
