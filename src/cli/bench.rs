@@ -7,11 +7,13 @@ use super::commands::{build_bvh, load_scene};
 use super::Failure;
 use super::{LightFlags, LoadFlags};
 use detp::detp::clip::DiscSupport;
+use detp::detp::clip::DEFAULT_SECTORS;
 use detp::detp::points::{self, Points, Radius};
 use detp::detp::scan::{scan, SegmentSlices};
-use detp::detp::{estimate_timed, IndexReport, Method, MethodSettings};
-use detp::embree::{Device, Hit, TriangleScene};
+use detp::detp::{BuiltMethod, IndexReport, Method, MethodSettings};
+use detp::embree::{Device, EmbreeError, Hit, TriangleScene};
 use detp::estimate::direct::{direct_irradiance, DirectSamples};
+use detp::estimate::AUTO_LEVELS;
 use detp::generate::tree;
 use detp::geom::Disc;
 use detp::photon::{
@@ -28,6 +30,19 @@ use std::time::Instant;
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
+}
+
+/// CPU time this process's live threads have run (s), from the kernel's per-thread
+/// accounting: the thread time of a phase is its difference, whatever else shares the
+/// machine (wall-clock time × threads counts the time other jobs took from it). None where
+/// /proc does not provide it.
+fn thread_seconds() -> Option<f64> {
+    let mut ns = 0u64;
+    for task in std::fs::read_dir("/proc/self/task").ok()? {
+        let stat = std::fs::read_to_string(task.ok()?.path().join("schedstat")).ok()?;
+        ns += stat.split_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(ns as f64 * 1e-9)
 }
 
 /// Random rays: origins uniform in the bounds, directions uniform on the sphere.
@@ -412,6 +427,11 @@ pub struct IrradianceBench {
     pub light: LightFlags,
     /// Measure only the cost of clipping discs and of direct light.
     pub parts_only: bool,
+    /// Points sampled uniformly over the surface area instead of the vertices.
+    pub samples: Option<usize>,
+    /// Discs clipped in [`DEFAULT_SECTORS`] sectors with [`AUTO_LEVELS`] rings, as
+    /// `detp irradiance` counts them, instead of the paper's whole discs.
+    pub clipped: bool,
 }
 
 struct Row {
@@ -423,6 +443,8 @@ struct Row {
     method: Method,
     seconds: f64,
     build: f64,
+    /// Thread time of the queries alone (all threads, build excluded), median of the runs.
+    query_cpu: f64,
     index_bytes: u64,
     tests: u64,
     crossings: u64,
@@ -499,12 +521,21 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
     let bvh = build_bvh(&scene, most_photons as f64 * detp::bvh::QUERIES_PER_PHOTON)?.bvh;
     let tracer = Tracer::new(&scene, &bvh);
     let device = bvh.device().clone();
-    let all = points::vertices(&scene);
+    let all = match b.samples {
+        Some(n) => points::samples(&scene, n, 1),
+        None => points::vertices(&scene),
+    };
     println!(
-        "scene {} ({} triangles, {} vertices); median of {} runs; index = the method's own structure",
+        "scene {} ({} triangles, {} {}); {} discs; median of {} runs; index = the method's own structure",
         path.display(),
         scene.triangles.len(),
         all.len(),
+        if b.samples.is_some() { "sampled points" } else { "vertices" },
+        if b.clipped {
+            format!("clipped in {DEFAULT_SECTORS} sectors, {AUTO_LEVELS} rings")
+        } else {
+            "whole".into()
+        },
         b.repeats
     );
     let mut rows = Vec::new();
@@ -535,8 +566,8 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
         inner / 1e9
     );
     println!();
-    println!("| threads | segments | points | r = Δx/d | d (m) | method | time (s) | build (s) | index (MB) | tests | crossings/segment | M segments/s/thread | G tests/s/core |");
-    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+    println!("| threads | segments | points | r = Δx/d | d (m) | method | time (s) | build (s) | index (MB) | tests | crossings/segment | M segments/s/thread | G tests/s/core | query thread time (s) | ns thread time/crossing |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     for threads in [1usize, 2] {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -553,8 +584,14 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
                 for radius in &b.radii {
                     let d = radius.resolve(&scene, &pts);
                     let discs = pts.discs(d);
-                    // The paper's whole discs: the methods' own cost, compared as in §3.
-                    let support = DiscSupport::whole(&discs);
+                    // The paper's whole discs: the methods' own cost, compared as in §3; or
+                    // the supports `detp irradiance` counts in.
+                    let support = if b.clipped {
+                        DiscSupport::clipped(&discs, &scene, &bvh, DEFAULT_SECTORS, &|_| {})
+                            .with_levels(&discs, AUTO_LEVELS)
+                    } else {
+                        DiscSupport::whole(&discs)
+                    };
                     for &method in &b.methods {
                         let series = (threads, method, pts.len());
                         if stopped.contains(&series) {
@@ -571,26 +608,33 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
                             scene_radius: scene.bounding_radius(),
                         };
                         let mut times = Vec::new();
+                        let mut query_cpu = Vec::new();
                         let mut last = None;
                         for _ in 0..b.repeats.max(1) {
                             device.reset_memory_peak();
                             let embree_before = device.memory_bytes();
                             let start = Instant::now();
-                            let run = pool
+                            let (built, build) = pool
                                 .install(|| {
-                                    estimate_timed(
-                                        method, rays, &discs, &support, &settings, &device, false,
-                                    )
+                                    let built = BuiltMethod::build(
+                                        method, &discs, &support, &settings, &device,
+                                    )?;
+                                    Ok::<_, EmbreeError>((built, start.elapsed().as_secs_f64()))
                                 })
                                 .map_err(|e| Failure::Internal(e.to_string()))?;
+                            let cpu_before = thread_seconds();
+                            let (crossings, report) = pool.install(|| built.query(rays, false));
+                            if let (Some(before), Some(after)) = (cpu_before, thread_seconds()) {
+                                query_cpu.push(after - before);
+                            }
                             times.push(start.elapsed().as_secs_f64());
-                            let bytes = index_bytes(&run.0 .1, &device, embree_before, threads);
-                            last = Some((run, bytes));
+                            let bytes = index_bytes(&report, &device, embree_before, threads);
+                            last = Some((crossings, build, bytes));
                             if times[0] > b.cap_seconds {
                                 break;
                             }
                         }
-                        let (((crossings, _), phase), bytes) = last.expect("ran at least once");
+                        let (crossings, build, bytes) = last.expect("ran at least once");
                         let row = Row {
                             threads,
                             segments: rays.len(),
@@ -599,7 +643,12 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
                             d,
                             method,
                             seconds: median(times),
-                            build: phase.build,
+                            build,
+                            query_cpu: if query_cpu.is_empty() {
+                                f64::NAN
+                            } else {
+                                median(query_cpu)
+                            },
                             index_bytes: bytes,
                             tests: crossings.tests,
                             crossings: crossings.crossings,
@@ -608,7 +657,7 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
                             stopped.insert(series);
                         }
                         println!(
-                            "| {} | {} | {} | {:.2} | {:.4} | {} | {:.3} | {:.3} | {:.1} | {:.3e} | {:.2} | {:.3} | {:.3} |",
+                            "| {} | {} | {} | {:.2} | {:.4} | {} | {:.3} | {:.3} | {:.1} | {:.3e} | {:.2} | {:.3} | {:.3} | {:.3} | {:.1} |",
                             row.threads,
                             row.segments,
                             row.points,
@@ -621,7 +670,9 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
                             row.tests as f64,
                             row.crossings as f64 / row.segments.max(1) as f64,
                             row.segments as f64 / row.seconds / threads as f64 / 1e6,
-                            row.tests as f64 / row.seconds / threads as f64 / 1e9
+                            row.tests as f64 / row.seconds / threads as f64 / 1e9,
+                            row.query_cpu,
+                            row.query_cpu * 1e9 / row.crossings.max(1) as f64
                         );
                         rows.push(row);
                     }

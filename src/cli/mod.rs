@@ -300,6 +300,13 @@ enum BenchCommand {
         /// (rays per disc, at 8 to 64 sectors) and direct light (shadow rays per point).
         #[arg(long)]
         parts_only: bool,
+        /// N points uniform over the surface area (seed 1) instead of the vertices.
+        #[arg(long, value_name = "N", value_parser = parse_count)]
+        samples: Option<u64>,
+        /// Count crossings in the supports `detp irradiance` uses (discs clipped in 32
+        /// sectors, 6 nested rings) instead of the paper's whole discs.
+        #[arg(long)]
+        clipped: bool,
         #[command(flatten)]
         light: LightFlags,
     },
@@ -1172,6 +1179,8 @@ fn execute_sharded(
             cap_seconds,
             octree_depth,
             parts_only,
+            samples,
+            clipped,
             light,
         }) => bench::irradiance(&bench::IrradianceBench {
             scene,
@@ -1184,6 +1193,8 @@ fn execute_sharded(
             cap_seconds,
             octree_depth,
             parts_only,
+            samples: samples.map(|n| n as usize),
+            clipped,
             light,
         }),
         Command::Bench(BenchCommand::Trace {
