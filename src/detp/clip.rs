@@ -522,6 +522,101 @@ mod tests {
         assert!(fast as f64 > 0.95 * total as f64, "{fast} of {total}");
     }
 
+    /// The ring as it was first written: the sector by atan2f, the free radius from the
+    /// disc's row.
+    fn ring_by_definition(
+        support: &DiscSupport,
+        index: usize,
+        disc: &Disc,
+        origin: Vec3,
+        direction: Vec3,
+    ) -> Option<usize> {
+        let (_, _, [px, py, pz]) = plane_meeting(
+            origin.x,
+            origin.y,
+            origin.z,
+            direction.x,
+            direction.y,
+            direction.z,
+            disc,
+        );
+        let r2 = px * px + py * py + pz * pz;
+        let outer = disc.radius * disc.radius;
+        let ring = (1..support.levels)
+            .take_while(|&l| r2 * f32::from(1u16 << (2 * l)) <= outer)
+            .count();
+        let k = support.sectors as usize;
+        if k == 0 {
+            return Some(ring);
+        }
+        let row = &support.free_squared[index * k..(index + 1) * k];
+        if r2 <= row.iter().copied().fold(f32::INFINITY, f32::min) {
+            return Some(ring);
+        }
+        let (t, b) = orthonormal_basis(disc.normal);
+        let p = Vec3::new(px, py, pz);
+        let angle = p.dot(b).atan2(p.dot(t));
+        let sector = (((angle + PI) * (k as f32 / (2.0 * PI))) as usize).min(k - 1);
+        (r2 <= row[sector]).then_some(ring)
+    }
+
+    #[test]
+    fn rings_of_random_crossings_are_those_of_the_definition() {
+        let mut rng = crate::photon::PhotonRng::for_photon(99, 0);
+        let mut u = move || rng.uniform();
+        let mut looked_up = 0;
+        for sectors in [4u32, 32, 96] {
+            let k = sectors as usize;
+            let discs: Vec<Disc> = (0..64)
+                .map(|_| Disc {
+                    centre: Vec3::new(u(), u(), u()) * 4.0,
+                    normal: Vec3::new(u() - 0.5, u() - 0.5, u() - 0.5).normalize_or(Vec3::Z),
+                    radius: 0.05 + u(),
+                })
+                .collect();
+            // Rows as clipping leaves them: most sectors free to d, some cut, some discs
+            // sealed.
+            let mut free = Vec::new();
+            for d in &discs {
+                let sealed = u() < 0.1;
+                for _ in 0..k {
+                    let cut = if u() < 0.3 { u() } else { 1.0 };
+                    free.push(if sealed {
+                        0.0
+                    } else {
+                        (cut * d.radius).powi(2)
+                    });
+                }
+            }
+            let support = DiscSupport {
+                sectors,
+                levels: 1,
+                inner_squared: free
+                    .chunks(k)
+                    .map(|row| row.iter().copied().fold(f32::INFINITY, f32::min))
+                    .collect(),
+                free_squared: free,
+                areas: vec![0.0; discs.len()],
+                rays_cast: 0,
+            }
+            .with_levels(&discs, 6);
+            for _ in 0..100_000 {
+                let index = (u() * discs.len() as f32) as usize % discs.len();
+                let disc = &discs[index];
+                let (t, b) = orthonormal_basis(disc.normal);
+                let angle = (u() * 2.0 - 1.0) * PI;
+                let at = disc.radius * u().sqrt();
+                let point = disc.centre + at * (angle.cos() * t + angle.sin() * b);
+                let origin = point + disc.normal * (0.1 + u()) + t * (u() - 0.5);
+                let direction = (point - origin).normalize();
+                let want = ring_by_definition(&support, index, disc, origin, direction);
+                assert_eq!(support.ring(index, disc, origin, direction), want);
+                looked_up += usize::from(at * at > support.inner_squared[index]);
+            }
+        }
+        assert!(looked_up > 100_000, "{looked_up} crossings needed a sector");
+    }
+
     #[test]
     fn polynomial_arctangent_is_within_its_stated_error() {
         let mut worst = 0.0f64;
