@@ -49,17 +49,13 @@ impl DiscIndex {
     }
 
     /// Discs indexed.
-    pub fn len(&self) -> usize {
+    pub fn disc_count(&self) -> usize {
         self.order.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.order.is_empty()
     }
 
     /// Ring sums kept in Z-order, handed back in the caller's order; pairs name the
     /// caller's discs.
-    fn into_callers_order(&self, mut sorted: Crossings) -> Crossings {
+    fn in_callers_order(&self, mut sorted: Crossings) -> Crossings {
         let levels = sorted.levels;
         let mut power = vec![DVec3::ZERO; sorted.power.len()];
         for (i, &d) in self.order.iter().enumerate() {
@@ -119,7 +115,7 @@ pub fn estimate(rays: &RaySet, index: &DiscIndex, record_pairs: bool) -> Crossin
         }
         apply_in_segment_order(applied, rays, &mut out);
     }
-    index.into_callers_order(out)
+    index.in_callers_order(out)
 }
 
 /// One photon chunk's crossings (slot, segment power) in segment order, its ray–disc
@@ -184,5 +180,5 @@ pub fn estimate_streaming(
             }
         }
     }
-    (index.into_callers_order(out), trace_stats)
+    (index.in_callers_order(out), trace_stats)
 }

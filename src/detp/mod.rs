@@ -266,7 +266,9 @@ impl<'a> BuiltMethod<'a> {
             }
             MethodIndex::DiscEmbree(index) => (
                 disc_index::estimate(rays, index, record_pairs),
-                IndexReport::DiscEmbree { discs: index.len() },
+                IndexReport::DiscEmbree {
+                    discs: index.disc_count(),
+                },
             ),
             MethodIndex::DiscOctree(discs, tree) => {
                 let report = IndexReport::DiscOctree {
