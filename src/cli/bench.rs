@@ -532,7 +532,7 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
         all.len(),
         if b.samples.is_some() { "sampled points" } else { "vertices" },
         if b.clipped {
-            format!("clipped in {DEFAULT_SECTORS} sectors, {AUTO_LEVELS} rings")
+            format!("clipped ({DEFAULT_SECTORS} sectors, {AUTO_LEVELS} rings)")
         } else {
             "whole".into()
         },
