@@ -548,3 +548,146 @@ fn a_merge_reads_the_parts_block_by_block_within_max_memory() {
     assert!(stderr.contains("--max-memory"), "{stderr}");
     assert!(!d.join("refused.csv").exists());
 }
+
+#[test]
+fn clip_shares_in_any_order_put_together_the_supports_of_clipping_every_disc() {
+    use detp::detp::clip::{ClipShare, DiscSupport};
+    // The room: walls, shelves and cabinets cut many sectors, and some points are sealed.
+    let (scene, bvh) = common::generated("room");
+    let points = detp::detp::points::samples(&scene, 301, 5);
+    let discs = points.discs(0.05 * scene.bounds.diagonal());
+    let whole = DiscSupport::clipped(&discs, &scene, &bvh, 32, &|_| {});
+    let share = |i| ClipShare::clipped(&discs, &scene, &bvh, 32, (i, 3), &|_| {});
+    let shares = [share(2), share(0), share(1)];
+    assert_eq!(
+        shares
+            .iter()
+            .map(|s| s.free_squared.len() / 32)
+            .collect::<Vec<_>>(),
+        [100, 101, 100]
+    );
+    let cut = whole
+        .areas()
+        .iter()
+        .filter(|&&a| a < detp::detp::clip::disc_area(discs[0].radius))
+        .count();
+    assert!(
+        cut > 30,
+        "only {cut} of 301 discs are cut: the test needs clutter"
+    );
+    assert_eq!(DiscSupport::from_shares(&discs, &shares).unwrap(), whole);
+    assert_eq!(
+        shares.iter().map(|s| s.rays_cast).sum::<u64>(),
+        whole.rays_cast()
+    );
+    let missing = DiscSupport::from_shares(&discs, &shares[..2]).unwrap_err();
+    assert!(missing.contains("clip share 1/3 not given"), "{missing}");
+    let twice = [share(0), share(0), share(1)];
+    let repeated = DiscSupport::from_shares(&discs, &twice).unwrap_err();
+    assert!(repeated.contains("0/3 is given twice"), "{repeated}");
+    let other = ClipShare::clipped(&discs[1..], &scene, &bvh, 32, (2, 3), &|_| {});
+    let foreign = DiscSupport::from_shares(&discs, &[share(0), share(1), other]).unwrap_err();
+    assert!(foreign.contains("is not of this run"), "{foreign}");
+}
+
+#[test]
+fn a_clip_stage_clips_each_disc_once_and_its_trace_shards_merge_to_the_single_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let room = common::write_generated(d, "room");
+    let job = |out: &Path| {
+        strings(&[
+            "irradiance",
+            &text(&room),
+            "--samples",
+            "300",
+            "--photons",
+            "6e4",
+            "--out",
+            &text(out),
+        ])
+    };
+    let single = d.join("single.csv");
+    let mut whole = job(&single);
+    whole.extend(strings(&["--stats", &text(&d.join("single.json"))]));
+    detp_threads(2, &whole);
+    let single_stats = lasting_stats(&d.join("single.json"));
+
+    // The stage: 3 shards, each clipping the discs i ≡ I (mod 3) and nothing else.
+    let out = d.join("job.csv");
+    let mut clip_rays = 0;
+    let mut clipped = Vec::new();
+    for i in 0..3 {
+        let file = d.join(format!("clip-{i}.clip"));
+        let stats = d.join(format!("clip-{i}.json"));
+        let mut args = job(&out);
+        args.extend(strings(&[
+            "--shard",
+            &format!("{i}/3"),
+            "--clip-share",
+            &text(&file),
+            "--stats",
+            &text(&stats),
+        ]));
+        let printed = String::from_utf8_lossy(&detp_threads(1, &args).stdout).to_string();
+        assert!(printed.contains("100 of 300 discs clipped"), "{printed}");
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+        assert_eq!(s["clip"]["discs_clipped"], 100);
+        clip_rays += s["clip"]["rays"].as_u64().unwrap();
+        clipped.extend(["--clipped".to_string(), text(&file)]);
+    }
+    assert_eq!(single_stats["clip"]["rays"].as_u64(), Some(clip_rays));
+    assert!(!out.exists(), "a clip shard writes no output");
+
+    // Trace shards (4 of them: the stages need not have the same count) clip nothing.
+    let mut parts = Vec::new();
+    for i in 0..4 {
+        let part = d.join(format!("trace-{i}.partial"));
+        let mut args = job(&out);
+        args.extend(strings(&[
+            "--shard",
+            &format!("{i}/4"),
+            "--partial",
+            &text(&part),
+        ]));
+        args.extend(clipped.iter().cloned());
+        args.extend(strings(&[
+            "--stats",
+            &text(&d.join(format!("trace-{i}.json"))),
+        ]));
+        let printed = String::from_utf8_lossy(&detp_threads(1, &args).stdout).to_string();
+        assert!(printed.contains("supports from 3 clip shares"), "{printed}");
+        parts.push(part);
+    }
+    let merged_stats = d.join("merged.json");
+    let mut args: Vec<String> = vec!["merge".into()];
+    args.extend(parts.iter().rev().map(|p| text(p)));
+    args.extend(strings(&[
+        "--out",
+        &text(&out),
+        "--stats",
+        &text(&merged_stats),
+    ]));
+    detp_ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    same_bytes(&single, &out);
+    assert_eq!(lasting_stats(&merged_stats), single_stats);
+
+    // A trace shard given an incomplete or foreign stage refuses, naming what is wrong.
+    let part = d.join("refused.partial");
+    let mut args = job(&out);
+    args.extend(strings(&["--shard", "0/4", "--partial", &text(&part)]));
+    let mut short = args.clone();
+    short.extend(clipped[..4].iter().cloned());
+    let refused = detp(&short.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("clip share 2/3 not given"));
+    let mut foreign = job(&out);
+    foreign[3] = "301".into();
+    foreign.extend(strings(&["--shard", "0/4", "--partial", &text(&part)]));
+    foreign.extend(clipped.iter().cloned());
+    let refused = detp(&foreign.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("clip share is of another job"));
+    assert!(!part.exists(), "nothing written by a refused shard");
+}

@@ -5,6 +5,7 @@
 use super::commands::{build_bvh, load_scene};
 use super::{check_memory, progress, Failure};
 use detp::detp::points::{self, Points, Radius};
+use detp::estimate::clip_file;
 use detp::estimate::partial::{job_digest, write_partial_file, OpenPartialFile};
 use detp::estimate::{Estimate, EstimateError, Options, PhaseClock, Shard};
 use glam::DVec3;
@@ -117,6 +118,14 @@ pub enum Sharding {
     Shard {
         shard: Shard,
         partial: PathBuf,
+        /// A clip stage's files, one per shard of it; empty: clip here.
+        clipped: Vec<PathBuf>,
+        command: Vec<String>,
+    },
+    /// Shard `shard`'s share of the job's clipping, written to `file` (the first stage).
+    ClipShare {
+        shard: Shard,
+        file: PathBuf,
         command: Vec<String>,
     },
     /// Combined from the parts of every shard.
@@ -432,16 +441,32 @@ pub fn estimate(
         Sharding::Shard {
             shard,
             partial,
+            clipped,
             command: line,
         } => {
-            let part = detp::estimate::estimate_shard(scene, bvh, pts, options, *shard, &report);
+            let digest = job_digest(scene, pts, options, command);
+            let shares = read_clip_shares(clipped, digest)?;
+            let part = detp::estimate::estimate_shard(
+                scene,
+                bvh,
+                pts,
+                options,
+                *shard,
+                shares.as_deref(),
+                &report,
+            );
             bars.report(detp::estimate::Progress::End);
             let part = part?;
-            let digest = job_digest(scene, pts, options, command);
             write_partial_file(partial, digest, line, &part).map_err(|e| {
                 Failure::Input(format!("{}: cannot write ({e})", partial.display()))
             })?;
             let held: Vec<String> = part.sums.iter().map(|(b, _)| b.to_string()).collect();
+            if let Some(shares) = &shares {
+                println!(
+                    "shard {shard}: the discs' supports from {} clip shares",
+                    shares.len()
+                );
+            }
             println!(
                 "shard {shard}: batches {} of {}, {} points; wrote {}",
                 held.join(","),
@@ -455,6 +480,44 @@ pub fn estimate(
             stats.insert("batches_held".into(), json!(held));
             stats.insert("photons_traced".into(), json!(part.counts.photons_traced));
             stats.insert("segments_traced".into(), json!(part.counts.segments_traced));
+            stats.insert("ray_disc_tests".into(), json!(part.counts.tests));
+            stats.insert("crossings".into(), json!(part.counts.crossings));
+            return Ok(Estimated::Part(stats));
+        }
+        Sharding::ClipShare {
+            shard,
+            file,
+            command: line,
+        } => {
+            let stage = detp::estimate::clip_shard(scene, bvh, pts, options, *shard, &report);
+            bars.report(detp::estimate::Progress::End);
+            let stage = stage?;
+            let digest = job_digest(scene, pts, options, command);
+            let description = clip_file::description(line, &stage.stats, &stage.phases);
+            let share = stage.share.as_ref();
+            clip_file::write_clip_file(
+                file,
+                digest,
+                (shard.index, shard.count),
+                share,
+                &description,
+            )
+            .map_err(|e| Failure::Input(format!("{}: cannot write ({e})", file.display())))?;
+            match share {
+                Some(s) => println!(
+                    "clip shard {shard}: {} of {} discs clipped; wrote {}",
+                    s.free_squared.len() / s.sectors as usize,
+                    s.discs,
+                    file.display()
+                ),
+                None => println!(
+                    "clip shard {shard}: this run clips no discs (no sectors, or no discs); wrote {}",
+                    file.display()
+                ),
+            }
+            phases.absorb(stage.phases.clone());
+            let mut stats = stage.stats;
+            stats.insert("clip_shard".into(), json!(shard.to_string()));
             return Ok(Estimated::Part(stats));
         }
         Sharding::Merge(merged) => {
@@ -493,6 +556,33 @@ pub fn estimate(
         phases.absorb(inner);
     }
     Ok(Estimated::Whole(estimate))
+}
+
+/// The clip stage's shares from `paths` (None when none are given), each checked to be
+/// of the job `digest`; the estimate checks that they are its discs' every share once.
+fn read_clip_shares(
+    paths: &[PathBuf],
+    digest: u64,
+) -> Result<Option<Vec<detp::detp::clip::ClipShare>>, Failure> {
+    if paths.is_empty() {
+        return Ok(None);
+    }
+    let mut shares = Vec::with_capacity(paths.len());
+    for path in paths {
+        let file = clip_file::read_clip_file(path).map_err(|e| Failure::Input(e.to_string()))?;
+        if file.digest != digest {
+            return Err(Failure::Input(format!(
+                "{}: --clipped: this clip share is of another job (another scene, points or options); nothing written",
+                path.display()
+            )));
+        }
+        match file.share {
+            Some(share) => shares.push(share),
+            // The run clips nothing: the stage's files only say so.
+            None => return Ok(None),
+        }
+    }
+    Ok(Some(shares))
 }
 
 /// Writes run statistics as pretty JSON.

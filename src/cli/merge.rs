@@ -39,7 +39,7 @@ fn without(argv: &[String], names: &[&str]) -> Vec<String> {
 }
 
 /// The job's command line as a shard records it: without what is the shard's own
-/// (`--shard`, `--partial`, `--stats`) or changes no result (`--threads`, `--max-memory`,
+/// (`--shard`, `--partial`, `--clip-share`, `--clipped`, `--stats`) or changes no result (`--threads`, `--max-memory`,
 /// `--bvh-quality`).
 pub fn job_command(argv: &[String]) -> Vec<String> {
     without(
@@ -47,6 +47,8 @@ pub fn job_command(argv: &[String]) -> Vec<String> {
         &[
             "shard",
             "partial",
+            "clip-share",
+            "clipped",
             "stats",
             "threads",
             "max-memory",

@@ -503,12 +503,27 @@ struct EstimationFlags {
     /// Trace only shard I of N of the photons (the batches b with b mod N = I) and write
     /// their sums to --partial instead of the outputs; `detp merge` combines the N parts
     /// into exactly this command's outputs. Every shard needs the same command line.
-    #[arg(long, value_name = "I/N", requires = "partial")]
+    #[arg(long, value_name = "I/N")]
     shard: Option<detp::estimate::Shard>,
     /// With --shard: the partial-sums file to write (FILE.partial; format:
     /// docs/cluster-runs.md). The --out files name the job's outputs, which the merge writes.
     #[arg(long, value_name = "FILE.partial", requires = "shard")]
     partial: Option<PathBuf>,
+    /// With --shard I/N, the job's first stage: clip only the discs i with i mod N = I
+    /// and write them to FILE.clip, tracing nothing; every trace shard then reads the N
+    /// files through --clipped instead of clipping every disc itself.
+    #[arg(
+        long,
+        value_name = "FILE.clip",
+        requires = "shard",
+        conflicts_with = "partial"
+    )]
+    clip_share: Option<PathBuf>,
+    /// With --shard and --partial: a file of the job's clip stage (--clip-share); give
+    /// it once for each of the stage's N shards. The supports are put together from them,
+    /// the same bits as clipping here.
+    #[arg(long, value_name = "FILE.clip", requires = "partial")]
+    clipped: Vec<PathBuf>,
 }
 
 fn parse_batches(text: &str) -> Result<usize, String> {
@@ -523,14 +538,23 @@ fn parse_batches(text: &str) -> Result<usize, String> {
 
 impl EstimationFlags {
     /// How the run is split: whole, or one shard of it writing its part.
-    fn sharding(&self, argv: &[String]) -> irradiance::Sharding {
-        match (self.shard, &self.partial) {
-            (Some(shard), Some(partial)) => irradiance::Sharding::Shard {
+    fn sharding(&self, argv: &[String]) -> Result<irradiance::Sharding, Failure> {
+        match (self.shard, &self.partial, &self.clip_share) {
+            (Some(shard), Some(partial), _) => Ok(irradiance::Sharding::Shard {
                 shard,
                 partial: partial.clone(),
+                clipped: self.clipped.clone(),
                 command: merge::job_command(argv),
-            },
-            _ => irradiance::Sharding::Whole,
+            }),
+            (Some(shard), None, Some(file)) => Ok(irradiance::Sharding::ClipShare {
+                shard,
+                file: file.clone(),
+                command: merge::job_command(argv),
+            }),
+            (Some(shard), None, None) => Err(Failure::Input(format!(
+                "--shard {shard}: give --partial FILE.partial (a trace shard) or --clip-share FILE.clip (a clip-stage shard)"
+            ))),
+            _ => Ok(irradiance::Sharding::Whole),
         }
     }
 
@@ -1018,7 +1042,7 @@ fn execute_sharded(
     merged: Option<irradiance::Merged>,
 ) -> Result<(), Failure> {
     let sharding = |e: &EstimationFlags| match merged {
-        Some(m) => irradiance::Sharding::Merge(m),
+        Some(m) => Ok(irradiance::Sharding::Merge(m)),
         None => e.sharding(argv),
     };
     match command {
@@ -1109,7 +1133,7 @@ fn execute_sharded(
             .collect::<Result<Vec<_>, _>>()
             .and_then(|outputs| {
                 irradiance::run(&irradiance::IrradianceArgs {
-                    sharding: sharding(&f.estimation),
+                    sharding: sharding(&f.estimation)?,
                     points: match (f.points, f.vertices, f.samples) {
                         (Some(path), _, _) => irradiance::PointSource::Csv(path),
                         (None, true, _) => irradiance::PointSource::Vertices,
@@ -1130,7 +1154,7 @@ fn execute_sharded(
                 "--exposure must be positive and finite, not {x}"
             ))),
             _ => render::run(&render::RenderArgs {
-                sharding: sharding(&f.estimation),
+                sharding: sharding(&f.estimation)?,
                 scene: f.scene,
                 camera: f.camera,
                 width: f.width,

@@ -90,59 +90,79 @@ impl DiscSupport {
         if sectors == 0 {
             return DiscSupport::whole(discs);
         }
-        let k = sectors as usize;
-        let extent = scene.extent();
-        let per_disc: Vec<(Vec<f32>, u64)> = discs
-            .par_iter()
-            .map(|disc| {
-                let frame = orthonormal_basis(disc.normal);
-                let origin = offset_off_surface(disc.centre, disc.normal, extent);
-                let (sin_raise, cos_raise) = RAISE_DEGREES.to_radians().sin_cos();
-                let mut free = Vec::with_capacity(k);
-                let mut backs = 0;
-                let mut rays = 2 * k as u64;
-                for s in 0..k {
-                    let angle = -PI + (s as f32 + 0.5) * (2.0 * PI / sectors as f32);
-                    let along = (angle.cos() * frame.0 + angle.sin() * frame.1).normalize();
-                    let mut reach = match bvh.intersect(origin, along, 0.0, disc.radius) {
-                        Some(hit) => {
-                            let material = scene.material_of(hit.triangle);
-                            let front = scene.triangle_area_normal(hit.triangle).1;
-                            if !material.double_sided && front.dot(along) > 0.0 {
-                                backs += 1;
-                            }
-                            hit.t.min(disc.radius)
-                        }
-                        None => disc.radius,
-                    };
-                    let raised = (cos_raise * along + sin_raise * disc.normal).normalize();
-                    // Short of the reach: a wall that stopped the sector ray stands at
-                    // exactly its end, where the kernels' last bit would decide.
-                    let raised_end = reach / cos_raise * RAISED_END_SHARE;
-                    if let Some(hit) = bvh.intersect(origin, raised, 0.0, raised_end) {
-                        reach = reach.min(hit.t * cos_raise);
-                    }
-                    reach = surface_extent(bvh, origin, disc, along, reach, &mut rays);
-                    free.push(reach * reach);
-                }
-                rays += 1;
-                if backs == k || covered_from_behind(scene, bvh, origin, disc.normal) {
-                    free.fill(0.0);
-                }
-                progress(1);
-                (free, rays)
-            })
+        let share = ClipShare::clipped(discs, scene, bvh, sectors, (0, 1), progress);
+        DiscSupport::from_shares(discs, std::slice::from_ref(&share))
+            .expect("one share of every disc")
+    }
+
+    /// The supports of `discs` from the shares of a clip stage, one per shard of N and
+    /// each once (in any order): the same bits as [`DiscSupport::clipped`], which is one
+    /// share of them all. Refused, saying why, when the shares do not cover exactly these
+    /// discs.
+    pub fn from_shares(discs: &[Disc], shares: &[ClipShare]) -> Result<DiscSupport, String> {
+        let Some(first) = shares.first() else {
+            return Err("no clip shares".into());
+        };
+        let (sectors, count) = (first.sectors, first.shard.1);
+        if sectors == 0 {
+            return Err("the clip shares hold no sectors".into());
+        }
+        let mut by_index: Vec<Option<&ClipShare>> = vec![None; count as usize];
+        for share in shares {
+            let (index, n) = share.shard;
+            let radius = discs.first().map_or(share.radius, |d| d.radius);
+            if n != count
+                || index >= n
+                || share.sectors != sectors
+                || share.discs != discs.len()
+                || share.radius.to_bits() != radius.to_bits()
+            {
+                return Err(format!(
+                    "clip share {index}/{n} ({} discs of radius {} m, {} sectors) is not of this run ({} discs of radius {radius} m, {sectors} sectors, {count} shares)",
+                    share.discs,
+                    share.radius,
+                    share.sectors,
+                    discs.len()
+                ));
+            }
+            let owned = (index as usize..discs.len())
+                .step_by(count as usize)
+                .count();
+            if share.free_squared.len() != owned * sectors as usize {
+                return Err(format!(
+                    "clip share {index}/{n} holds {} sector radii for {owned} discs of {sectors} sectors",
+                    share.free_squared.len()
+                ));
+            }
+            let slot = &mut by_index[index as usize];
+            if slot.replace(share).is_some() {
+                return Err(format!("clip share {index}/{count} is given twice"));
+            }
+        }
+        let missing: Vec<String> = (0..count)
+            .filter(|&i| by_index[i as usize].is_none())
+            .map(|i| format!("{i}/{count}"))
             .collect();
+        if !missing.is_empty() {
+            return Err(format!(
+                "clip share {} not given: each shard of the clip stage is needed once",
+                missing.join(", ")
+            ));
+        }
+        let k = sectors as usize;
         let mut support = DiscSupport {
             sectors,
             levels: 1,
             free_squared: Vec::with_capacity(discs.len() * k),
             inner_squared: Vec::with_capacity(discs.len()),
             areas: Vec::with_capacity(discs.len()),
-            rays_cast: 0,
+            rays_cast: shares.iter().map(|s| s.rays_cast).sum(),
         };
-        for (free, rays) in per_disc {
-            support.rays_cast += rays;
+        let count = count as usize;
+        for d in 0..discs.len() {
+            let share = by_index[d % count].expect("every index checked present");
+            let at = d / count * k;
+            let free = &share.free_squared[at..at + k];
             // Σ free²·π/K, summed in sector order in f64.
             let area = free.iter().map(|&f| f64::from(f)).sum::<f64>() * std::f64::consts::PI
                 / f64::from(sectors);
@@ -150,9 +170,9 @@ impl DiscSupport {
             support
                 .inner_squared
                 .push(free.iter().copied().fold(f32::INFINITY, f32::min));
-            support.free_squared.extend(free);
+            support.free_squared.extend_from_slice(free);
         }
-        support
+        Ok(support)
     }
 
     /// The same supports with crossings counted at `levels` nested radii d/2ˡ (1 to
@@ -263,7 +283,7 @@ impl DiscSupport {
         if self.sectors == 0 && self.levels == 1 {
             return Some(0);
         }
-        let (_, _, [px, py, pz]) = plane_meeting(
+        let (_, _, p) = plane_meeting(
             origin.x,
             origin.y,
             origin.z,
@@ -272,23 +292,138 @@ impl DiscSupport {
             direction.z,
             disc,
         );
-        let r2 = px * px + py * py + pz * pz;
+        let r2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
+        self.ring_at(index, disc, p, r2, self.inner_squared(index))
+    }
+
+    /// Disc `index`'s smallest squared free radius (0 for whole discs: unused there).
+    #[inline]
+    pub fn inner_squared(&self, index: usize) -> f32 {
+        self.inner_squared.get(index).copied().unwrap_or(0.0)
+    }
+
+    /// [`DiscSupport::ring`] from the crossing point `p` (relative to the centre, from
+    /// [`crate::geom::disc::crossing`]), its squared distance `r2` and the disc's
+    /// [`DiscSupport::inner_squared`] `inner`, for a caller that holds them already.
+    #[inline]
+    pub fn ring_at(
+        &self,
+        index: usize,
+        disc: &Disc,
+        p: [f32; 3],
+        r2: f32,
+        inner: f32,
+    ) -> Option<usize> {
         // Scaling by 4ˡ is exact in f32, so every method sees the same ring.
         let outer = disc.radius * disc.radius;
         let ring = (1..self.levels)
             .take_while(|&l| r2 * f32::from(1u16 << (2 * l)) <= outer)
             .count();
-        if self.sectors == 0 || r2 <= self.inner_squared[index] {
+        if self.sectors == 0 || r2 <= inner {
             return Some(ring);
         }
         // The frame is the one the sector rays were cast in: the same function of the
         // same normal.
         let (t, b) = orthonormal_basis(disc.normal);
-        let p = Vec3::new(px, py, pz);
+        let p = Vec3::from_array(p);
         let k = self.sectors as usize;
         let sector = sector_of(p.dot(t), p.dot(b), k);
         (r2 <= self.free_squared[index * k + sector]).then_some(ring)
     }
+}
+
+/// One shard's share of a clip stage: the free radii of the discs i with i mod N = I, so
+/// that N machines clip a job's discs once between them instead of each clipping all of
+/// them ([`DiscSupport::from_shares`] puts the shares together).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClipShare {
+    /// (I, N).
+    pub shard: (u32, u32),
+    /// Sectors per disc (≥ 1).
+    pub sectors: u32,
+    /// Discs of the whole run.
+    pub discs: usize,
+    /// Their radius d (m): a sector nothing cuts has free radius d.
+    pub radius: f32,
+    /// Squared free radius per owned disc (increasing) and sector.
+    pub free_squared: Vec<f32>,
+    /// Sector rays cast.
+    pub rays_cast: u64,
+}
+
+impl ClipShare {
+    /// Shard `shard` = (I, N)'s share of `discs` clipped in `sectors` (≥ 1) sectors by the
+    /// triangles of `scene` (through `bvh`).
+    pub fn clipped(
+        discs: &[Disc],
+        scene: &Scene,
+        bvh: &TriangleScene,
+        sectors: u32,
+        shard: (u32, u32),
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> ClipShare {
+        let k = sectors.max(1) as usize;
+        let owned: Vec<&Disc> = discs
+            .iter()
+            .skip(shard.0 as usize)
+            .step_by(shard.1.max(1) as usize)
+            .collect();
+        let per_disc: Vec<(Vec<f32>, u64)> = owned
+            .par_iter()
+            .map(|disc| {
+                let clipped = clip_disc(disc, scene, bvh, k);
+                progress(1);
+                clipped
+            })
+            .collect();
+        ClipShare {
+            shard,
+            sectors: k as u32,
+            discs: discs.len(),
+            radius: discs.first().map_or(0.0, |d| d.radius),
+            rays_cast: per_disc.iter().map(|(_, rays)| rays).sum(),
+            free_squared: per_disc.into_iter().flat_map(|(free, _)| free).collect(),
+        }
+    }
+}
+
+/// The squared free radius of each of `k` sectors of `disc`, and the rays cast.
+fn clip_disc(disc: &Disc, scene: &Scene, bvh: &TriangleScene, k: usize) -> (Vec<f32>, u64) {
+    let frame = orthonormal_basis(disc.normal);
+    let origin = offset_off_surface(disc.centre, disc.normal, scene.extent());
+    let (sin_raise, cos_raise) = RAISE_DEGREES.to_radians().sin_cos();
+    let mut free = Vec::with_capacity(k);
+    let mut backs = 0;
+    let mut rays = 2 * k as u64;
+    for s in 0..k {
+        let angle = -PI + (s as f32 + 0.5) * (2.0 * PI / k as f32);
+        let along = (angle.cos() * frame.0 + angle.sin() * frame.1).normalize();
+        let mut reach = match bvh.intersect(origin, along, 0.0, disc.radius) {
+            Some(hit) => {
+                let material = scene.material_of(hit.triangle);
+                let front = scene.triangle_area_normal(hit.triangle).1;
+                if !material.double_sided && front.dot(along) > 0.0 {
+                    backs += 1;
+                }
+                hit.t.min(disc.radius)
+            }
+            None => disc.radius,
+        };
+        let raised = (cos_raise * along + sin_raise * disc.normal).normalize();
+        // Short of the reach: a wall that stopped the sector ray stands at exactly its
+        // end, where the kernels' last bit would decide.
+        let raised_end = reach / cos_raise * RAISED_END_SHARE;
+        if let Some(hit) = bvh.intersect(origin, raised, 0.0, raised_end) {
+            reach = reach.min(hit.t * cos_raise);
+        }
+        reach = surface_extent(bvh, origin, disc, along, reach, &mut rays);
+        free.push(reach * reach);
+    }
+    rays += 1;
+    if backs == k || covered_from_behind(scene, bvh, origin, disc.normal) {
+        free.fill(0.0);
+    }
+    (free, rays)
 }
 
 /// The sector of `k` that the in-plane direction (x, y) lies in: ⌊(atan2(y, x) + π)·k/2π⌋

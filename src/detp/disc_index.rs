@@ -15,7 +15,7 @@
 
 use super::clip::DiscSupport;
 use super::{apply_in_segment_order, morton, slot, Crossings, SEGMENT_BLOCK};
-use crate::embree::{Device, DiscScene, EmbreeError};
+use crate::embree::{Crossing, Device, DiscScene, EmbreeError};
 use crate::geom::disc::Disc;
 use crate::photon::{PhotonSubset, RaySet, TraceSettings, TraceStats, Tracer, TRACE_CHUNK};
 use glam::{DVec3, Vec3};
@@ -40,10 +40,16 @@ impl DiscIndex {
     ) -> Result<DiscIndex, EmbreeError> {
         let centres: Vec<Vec3> = discs.iter().map(|d| d.centre).collect();
         let order = morton::order(&centres);
-        let sorted = order.iter().map(|&d| discs[d as usize]).collect();
+        let sorted: Vec<Disc> = order.iter().map(|&d| discs[d as usize]).collect();
+        let support = support.permuted(&order);
+        // Each disc carries its smallest free radius, which decides most crossings
+        // without another load.
+        let inner: Vec<f32> = (0..sorted.len())
+            .map(|d| support.inner_squared(d))
+            .collect();
         Ok(DiscIndex {
-            scene: DiscScene::new(device, sorted)?,
-            support: support.permuted(&order),
+            scene: DiscScene::new(device, &sorted, &inner)?,
+            support,
             order,
         })
     }
@@ -73,6 +79,13 @@ impl DiscIndex {
     }
 }
 
+/// The ring a crossing falls in, or None outside its disc's support: [`DiscSupport::ring`]
+/// from what the callback already computed and loaded.
+#[inline]
+fn admitted(support: &DiscSupport, c: &Crossing) -> Option<usize> {
+    support.ring_at(c.index as usize, c.disc, c.point, c.distance_squared, c.tag)
+}
+
 /// Work items handled in parallel before their lists are applied: a few per thread, which
 /// bounds the memory held in crossing lists to O(threads × item × crossings per segment).
 /// Results do not depend on it.
@@ -84,8 +97,7 @@ fn window() -> usize {
 pub fn estimate(rays: &RaySet, index: &DiscIndex, record_pairs: bool) -> Crossings {
     let (scene, support) = (&index.scene, &index.support);
     let levels = support.levels();
-    let mut out = Crossings::empty(scene.discs().len(), levels, record_pairs);
-    let discs = scene.discs();
+    let mut out = Crossings::empty(scene.len(), levels, record_pairs);
     let blocks = rays.len().div_ceil(SEGMENT_BLOCK);
     for window in (0..blocks).collect::<Vec<_>>().chunks(window()) {
         let lists: Vec<(Vec<(u32, u32)>, u64)> = window
@@ -98,10 +110,9 @@ pub fn estimate(rays: &RaySet, index: &DiscIndex, record_pairs: bool) -> Crossin
                     let origin = Vec3::new(rays.origin_x[s], rays.origin_y[s], rays.origin_z[s]);
                     let direction = Vec3::new(rays.dir_x[s], rays.dir_y[s], rays.dir_z[s]);
                     tests +=
-                        u64::from(scene.crossings(origin, direction, rays.t_end[s], &mut |d| {
-                            let disc = &discs[d as usize];
-                            if let Some(ring) = support.ring(d as usize, disc, origin, direction) {
-                                list.push((slot(d, ring, levels), s as u32))
+                        u64::from(scene.crossings(origin, direction, rays.t_end[s], &mut |c| {
+                            if let Some(ring) = admitted(support, &c) {
+                                list.push((slot(c.index, ring, levels), s as u32))
                             }
                         }));
                 }
@@ -134,9 +145,8 @@ pub fn estimate_streaming(
     progress: &(dyn Fn(u64) + Sync),
 ) -> (Crossings, TraceStats) {
     let (scene, support) = (&index.scene, &index.support);
-    let discs = scene.discs();
     let levels = support.levels();
-    let mut out = Crossings::empty(discs.len(), levels, false);
+    let mut out = Crossings::empty(scene.len(), levels, false);
     let mut trace_stats = TraceStats::default();
     let count = subset.len(settings.photons);
     let chunks = count.div_ceil(TRACE_CHUNK);
@@ -155,12 +165,9 @@ pub fn estimate_streaming(
                             seg.origin,
                             seg.direction,
                             seg.t_end,
-                            &mut |d| {
-                                let disc = &discs[d as usize];
-                                if let Some(ring) =
-                                    support.ring(d as usize, disc, seg.origin, seg.direction)
-                                {
-                                    list.push((slot(d, ring, levels), seg.power))
+                            &mut |c| {
+                                if let Some(ring) = admitted(support, &c) {
+                                    list.push((slot(c.index, ring, levels), seg.power))
                                 }
                             },
                         ));

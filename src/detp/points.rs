@@ -14,6 +14,9 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
+/// Distinct positions above which [`Points::mean_spacing`] averages over a sample of them.
+pub const SPACING_SAMPLE: usize = 1 << 16;
+
 /// Points with unit normals, in the scene's frame, and where they are in the world.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Points {
@@ -36,6 +39,12 @@ impl Points {
     /// (§3), which with the disc radius gives r = Δx/d. Coincident points (a vertex shared
     /// by two meshes, or asked for on both sides of a surface) count once, so that they do
     /// not pull Δx to zero. 0 for fewer than two distinct positions.
+    ///
+    /// Above [`SPACING_SAMPLE`] distinct positions the mean is taken over every k-th of
+    /// them in sorted order (each still against all the others), so that a run of millions
+    /// of points — and every shard of it — does not spend seconds on a number that only
+    /// chooses the method; its sampling error is about σ/(Δx·√65 536), some 0.4 % for a
+    /// spread of spacings as wide as their mean.
     pub fn mean_spacing(&self) -> f32 {
         let mut coords: Vec<[f32; 3]> = self.positions.iter().map(|p| p.to_array()).collect();
         coords.sort_by(|a, b| {
@@ -51,9 +60,11 @@ impl Points {
         }
         let tree = kiddo::ImmutableKdTree::<f32, 3>::new_from_slice(&coords);
         let two = std::num::NonZero::new(2).expect("2 is not zero");
-        let distances: Vec<f64> = coords
+        let step = coords.len().div_ceil(SPACING_SAMPLE);
+        let sampled: Vec<&[f32; 3]> = coords.iter().step_by(step).collect();
+        let distances: Vec<f64> = sampled
             .par_iter()
-            .map(|p| {
+            .map(|&p| {
                 let nearest = tree.nearest_n::<kiddo::SquaredEuclidean>(p, two);
                 f64::from(
                     nearest
@@ -66,7 +77,7 @@ impl Points {
             .collect();
         // Summed in sorted order, so the result does not depend on the thread count.
         let total: f64 = distances.iter().sum();
-        (total / coords.len() as f64) as f32
+        (total / sampled.len() as f64) as f32
     }
 
     /// One disc of radius `radius` per point.
@@ -306,6 +317,33 @@ mod tests {
         }
         assert!((points.mean_spacing() - 0.5).abs() < 1e-6);
         assert_eq!(Points::default().mean_spacing(), 0.0);
+    }
+
+    #[test]
+    fn spacing_of_many_points_from_a_sample_of_them() {
+        // A 300 × 300 grid: above the sample size, every point's neighbour is still at 0.5.
+        let mut grid = Points::default();
+        for i in 0..300 {
+            for j in 0..300 {
+                grid.positions
+                    .push(Vec3::new(i as f32 * 0.5, 0.0, j as f32 * 0.5));
+            }
+        }
+        assert!(grid.positions.len() > SPACING_SAMPLE);
+        assert!((grid.mean_spacing() - 0.5).abs() < 1e-6);
+        // 2·10⁵ uniform points in the unit square: a Poisson process of density λ has a
+        // mean nearest-neighbour distance of 1/(2√λ) (the border adds a little).
+        let mut rng = crate::photon::PhotonRng::for_photon(11, 0);
+        let n = 200_000;
+        let uniform = Points {
+            positions: (0..n)
+                .map(|_| Vec3::new(rng.uniform(), rng.uniform(), 0.0))
+                .collect(),
+            ..Points::default()
+        };
+        let expected = 1.0 / (2.0 * (n as f32).sqrt());
+        let relative = uniform.mean_spacing() / expected - 1.0;
+        assert!(relative.abs() < 0.02, "{relative}");
     }
 
     #[test]

@@ -3,15 +3,39 @@
 //!
 //! The bounds callback gives each disc its tight axis-aligned box, padded by 2⁻¹⁶ of its
 //! size so that traversal rounding can only add candidates; the intersect callback tests
-//! the candidate with the shared kernel ([`crate::geom::disc::crosses`]), hands crossings
+//! the candidate with the shared kernel ([`crate::geom::disc::crossing`]), hands each
+//! crossing — the disc, the crossing point and the disc's tag, a value the caller gave it —
 //! to the caller, and never reports a hit, so traversal goes on to the end of the segment
 //! (tfar stays at the segment's end). The object BVH never splits user primitives, so
 //! each disc is met at most once per segment.
+//!
+//! Each disc is kept with its tag in one 32-byte record aligned to 32 bytes, so that a
+//! candidate costs one cache line, never two, and the caller's per-disc value comes with it.
 
 use super::{ffi, version, Device, EmbreeError};
-use crate::geom::disc::{crosses, Disc};
+use crate::geom::disc::{crossing, Disc};
 use glam::Vec3;
 use std::ffi::c_void;
+
+/// A disc and its tag: the record the callbacks read.
+#[repr(C, align(32))]
+#[derive(Debug, Clone, Copy)]
+struct TaggedDisc {
+    disc: Disc,
+    tag: f32,
+}
+
+/// A crossing as the visitor gets it.
+pub struct Crossing<'a> {
+    /// The disc's index.
+    pub index: u32,
+    pub disc: &'a Disc,
+    /// The crossing point relative to the disc's centre, and its squared distance from it.
+    pub point: [f32; 3],
+    pub distance_squared: f32,
+    /// The disc's tag.
+    pub tag: f32,
+}
 
 /// Discs in an Embree BVH.
 pub struct DiscScene {
@@ -19,7 +43,7 @@ pub struct DiscScene {
     raw: ffi::RTCScene,
     /// Read by the callbacks through the geometry's user pointer: boxed so its address is
     /// stable, and released only after the scene (see Drop).
-    discs: Box<[Disc]>,
+    discs: Box<[TaggedDisc]>,
 }
 
 // SAFETY: the committed scene is immutable and Embree allows concurrent queries on it; the
@@ -45,7 +69,7 @@ pub(super) struct DiscQuery<'a> {
     pub direction: Vec3,
     pub t_end: f32,
     pub tests: u32,
-    pub visit: &'a mut dyn FnMut(u32),
+    pub visit: &'a mut dyn FnMut(Crossing),
 }
 
 /// Relative padding of disc boxes and of the ray's far end: only adds candidates.
@@ -56,7 +80,7 @@ unsafe extern "C" fn disc_bounds(args: *const ffi::RTCBoundsFunctionArguments) {
     // (set in `DiscScene::new`) and primID is below the primitive count we declared.
     unsafe {
         let args = &*args;
-        let disc = &*(args.geometryUserPtr as *const Disc).add(args.primID as usize);
+        let disc = &(*(args.geometryUserPtr as *const TaggedDisc).add(args.primID as usize)).disc;
         let pad = PAD * (disc.radius + disc.centre.abs().max_element());
         let half = disc.half_extents() + Vec3::splat(pad);
         let (lo, hi) = (disc.centre - half, disc.centre + half);
@@ -81,10 +105,18 @@ unsafe extern "C" fn disc_intersect(args: *const ffi::RTCIntersectFunctionNArgum
             return;
         }
         let query = &mut *(version::query_context_of(args) as *mut DiscQuery);
-        let disc = &*(args.geometryUserPtr as *const Disc).add(args.primID as usize);
+        let tagged = &*(args.geometryUserPtr as *const TaggedDisc).add(args.primID as usize);
         query.tests += 1;
-        if crosses(query.origin, query.direction, query.t_end, disc) {
-            (query.visit)(args.primID);
+        if let Some((point, distance_squared)) =
+            crossing(query.origin, query.direction, query.t_end, &tagged.disc)
+        {
+            (query.visit)(Crossing {
+                index: args.primID,
+                disc: &tagged.disc,
+                point,
+                distance_squared,
+                tag: tagged.tag,
+            });
         }
         // No hit is ever reported, so traversal continues to the segment's end.
         version::miss(args);
@@ -92,7 +124,15 @@ unsafe extern "C" fn disc_intersect(args: *const ffi::RTCIntersectFunctionNArgum
 }
 
 impl DiscScene {
-    pub fn new(device: &Device, discs: Vec<Disc>) -> Result<DiscScene, EmbreeError> {
+    /// The BVH over `discs`, disc i tagged `tags[i]` (the two of the same length).
+    pub fn new(device: &Device, discs: &[Disc], tags: &[f32]) -> Result<DiscScene, EmbreeError> {
+        if discs.len() != tags.len() {
+            return Err(EmbreeError::Input(format!(
+                "{} discs with {} tags",
+                discs.len(),
+                tags.len()
+            )));
+        }
         if discs.len() > u32::MAX as usize - 1 {
             return Err(EmbreeError::Input("more than 2^32 - 1 discs".into()));
         }
@@ -104,7 +144,11 @@ impl DiscScene {
                 "a disc has a non-finite centre, normal or radius".into(),
             ));
         }
-        let discs = discs.into_boxed_slice();
+        let discs: Box<[TaggedDisc]> = discs
+            .iter()
+            .zip(tags)
+            .map(|(&disc, &tag)| TaggedDisc { disc, tag })
+            .collect();
         // SAFETY: the device is live. The geometry's user pointer is the boxed discs, which
         // this DiscScene keeps (unmoved: a boxed slice's heap buffer never moves) until
         // after the scene is released; the callbacks only read it, within the count.
@@ -137,18 +181,23 @@ impl DiscScene {
         Ok(scene)
     }
 
-    pub fn discs(&self) -> &[Disc] {
-        &self.discs
+    /// Discs in the scene.
+    pub fn len(&self) -> usize {
+        self.discs.len()
     }
 
-    /// Calls `visit` with the index of every disc the segment crosses (by the shared
-    /// kernel), in the order traversal meets them. Returns the number of ray–disc tests.
+    pub fn is_empty(&self) -> bool {
+        self.discs.is_empty()
+    }
+
+    /// Calls `visit` with every disc the segment crosses (by the shared kernel), in the
+    /// order traversal meets them. Returns the number of ray–disc tests.
     pub fn crossings(
         &self,
         origin: Vec3,
         direction: Vec3,
         t_end: f32,
-        visit: &mut dyn FnMut(u32),
+        visit: &mut dyn FnMut(Crossing),
     ) -> u32 {
         if self.discs.is_empty() || t_end.is_nan() || t_end < 0.0 {
             return 0;

@@ -23,5 +23,5 @@ mod v4;
 use v4 as version;
 
 pub use device::{Device, EmbreeError, CONFIG_VARIABLE};
-pub use discs::DiscScene;
+pub use discs::{Crossing, DiscScene};
 pub use triangles::{BuildQuality, Hit, HitFilter, InstancedMesh, TriangleMesh, TriangleScene};

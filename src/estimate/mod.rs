@@ -45,6 +45,7 @@
 //! ```
 
 mod batches;
+pub mod clip_file;
 pub mod direct;
 mod finish;
 pub mod partial;
@@ -52,6 +53,7 @@ mod plan;
 pub mod radius;
 
 use crate::detp::batches::BATCHES;
+use crate::detp::clip::ClipShare;
 use crate::detp::memory;
 use crate::detp::points::{Points, Radius};
 use crate::detp::Method;
@@ -61,6 +63,7 @@ use direct::{DirectLight, DirectSamples};
 pub use finish::{finish, finish_in_blocks};
 use glam::DVec3;
 pub use partial::{PartCounts, Partial, Shard, Shared};
+pub use plan::ClipStage;
 pub use plan::{
     auto_k, auto_radius, AutoRadius, AUTO_CROSSINGS_AT_1E6, AUTO_K_AT_1E6, AUTO_LEVELS,
     AUTO_MAX_RADIUS_SHARE, FIXED_LEVELS,
@@ -342,7 +345,16 @@ pub fn estimate_with_direct(
         }
         _ => {}
     }
-    let mut plan = plan::plan(scene, bvh, points, options, Shard::WHOLE, direct, progress)?;
+    let mut plan = plan::plan(
+        scene,
+        bvh,
+        points,
+        options,
+        Shard::WHOLE,
+        direct,
+        None,
+        progress,
+    )?;
     if plan.method == Method::PhotonMap {
         return Ok(batches::photon_map(&mut plan, points, options, progress));
     }
@@ -351,16 +363,41 @@ pub fn estimate_with_direct(
 }
 
 /// The part of a run that shard `shard` computes: the sums of its photon batches (and,
-/// for shard 0, the support areas and direct light every shard shares), for [`finish`]
-/// to combine with the other shards' parts into exactly the one-machine [`estimate`].
+/// for shard 0, the support areas), for [`finish`] to combine with the other shards'
+/// parts into exactly the one-machine [`estimate`]. With `clipped`, the discs' supports
+/// are put together from a clip stage's shares ([`clip_shard`]) instead of clipped here.
 pub fn estimate_shard(
     scene: &Scene,
     bvh: &TriangleScene,
     points: &Points,
     options: &Options,
     shard: Shard,
+    clipped: Option<&[ClipShare]>,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Partial, EstimateError> {
+    check_shardable(options, shard)?;
+    let plan = plan::plan(scene, bvh, points, options, shard, None, clipped, progress)?;
+    batches::trace_batches(plan, scene, bvh, points, options, shard, progress)
+}
+
+/// Shard `shard`'s share of a sharded run's clipping — the discs i with i mod N = I —, the
+/// job's first stage: every trace shard then puts the N shares together
+/// ([`estimate_shard`] with `clipped`) instead of clipping every disc itself. The share is
+/// None when the run does not clip (`--clip-sectors 0`, or a method without discs).
+pub fn clip_shard(
+    scene: &Scene,
+    bvh: &TriangleScene,
+    points: &Points,
+    options: &Options,
+    shard: Shard,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<ClipStage, EstimateError> {
+    check_shardable(options, shard)?;
+    plan::clip_stage(scene, bvh, points, options, shard, progress)
+}
+
+/// Refuses the options a sharded run cannot have.
+fn check_shardable(options: &Options, shard: Shard) -> Result<(), EstimateError> {
     if options.target_error.is_some() {
         return Err(EstimateError::Input(
             "--target-error stops after the batches that reach it, which a shard cannot know ahead of the others: run without --shard, or give --photons instead".into(),
@@ -383,6 +420,5 @@ pub fn estimate_shard(
             "--method photon-map: k nearest neighbours do not add up over photons, so its runs cannot be sharded".into(),
         ));
     }
-    let plan = plan::plan(scene, bvh, points, options, shard, None, progress)?;
-    batches::trace_batches(plan, scene, bvh, points, options, shard, progress)
+    Ok(())
 }

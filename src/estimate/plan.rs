@@ -2,8 +2,10 @@
 //! from a ray file), the outer radius and the nested levels below it, the method, the
 //! memory it will take, the discs' supports, and (where it is carried) the direct light.
 //! Everything here is a deterministic function of the scene, the points and the options,
-//! so every shard plans the same run. Nothing is traced for the estimate itself (only the
-//! pilot that measures the landing density), nothing is printed or written.
+//! so every shard plans the same run. A sharded job's clip stage ([`clip_stage`]) plans up
+//! to the discs and clips only its share of them; its trace shards take the supports from
+//! the stage's shares instead of clipping. Nothing is traced for the estimate itself (only
+//! the pilot that measures the landing density), nothing is printed or written.
 
 use super::direct::{direct_irradiance_of_shard, DirectLight};
 use super::radius::RadiusRule;
@@ -12,7 +14,7 @@ use super::{
     MAX_BATCHES,
 };
 use crate::detp::batches;
-use crate::detp::clip::DiscSupport;
+use crate::detp::clip::{ClipShare, DiscSupport};
 use crate::detp::memory::{self, IndexPlan};
 use crate::detp::points::{Points, Radius};
 use crate::detp::{select, Method};
@@ -365,7 +367,7 @@ fn check_plan_memory(
 }
 
 /// Each disc's support at `levels` nested radii: clipped by the geometry around it (the
-/// default) or whole.
+/// default; here, or put together from a clip stage's `shares`) or whole.
 #[allow(clippy::too_many_arguments)]
 fn supports(
     discs: &[Disc],
@@ -374,26 +376,41 @@ fn supports(
     scene: &Scene,
     bvh: &TriangleScene,
     options: &Options,
+    shares: Option<&[ClipShare]>,
     progress: &(dyn Fn(Progress) + Sync),
     stats: &mut Stats,
-) -> DiscSupport {
-    if options.clip_sectors == 0 || !method.is_detp() {
-        return DiscSupport::whole(discs).with_levels(discs, levels);
+) -> Result<DiscSupport, EstimateError> {
+    if !clips(method, options) {
+        return Ok(DiscSupport::whole(discs).with_levels(discs, levels));
     }
-    progress(Progress::Begin {
-        phase: "clipping discs",
-        total: discs.len() as u64,
-        unit: "discs",
-    });
-    let s = DiscSupport::clipped(discs, scene, bvh, options.clip_sectors, &|n| {
-        progress(Progress::Advance(n))
-    });
-    progress(Progress::End);
+    let s = match shares {
+        Some(shares) => DiscSupport::from_shares(discs, shares)
+            .map_err(|e| EstimateError::Input(format!("--clipped: {e}")))?,
+        None => {
+            progress(Progress::Begin {
+                phase: "clipping discs",
+                total: discs.len() as u64,
+                unit: "discs",
+            });
+            let s = DiscSupport::clipped(discs, scene, bvh, options.clip_sectors, &|n| {
+                progress(Progress::Advance(n))
+            });
+            progress(Progress::End);
+            s
+        }
+    };
+    if s.sectors() != options.clip_sectors {
+        return Err(EstimateError::Input(format!(
+            "--clipped: the clip shares have {} sectors, the run {}",
+            s.sectors(),
+            options.clip_sectors
+        )));
+    }
     stats.insert(
         "clip".into(),
         json!({"sectors": s.sectors(), "rays": s.rays_cast(), "sealed_points": s.sealed()}),
     );
-    s.with_levels(discs, levels)
+    Ok(s.with_levels(discs, levels))
 }
 
 /// The direct light by shadow rays at the points this shard owns (or as given, for the
@@ -439,16 +456,32 @@ fn direct_light(
     }
 }
 
-/// Radius, method, memory checks, supports and the direct light of the shard's points.
-pub(super) fn plan<'a>(
+/// What a run fixes before its supports — the photons, radius, points on their
+/// surfaces, discs and method —: the same in every shard and in the clip stage.
+struct Front<'a> {
+    tracer: Tracer<'a>,
+    settings: TraceSettings,
+    source: PhotonSource,
+    depth_from: u8,
+    radius: f32,
+    rule: RadiusRule,
+    /// The points snapped onto their surfaces.
+    points: Points,
+    discs: Vec<Disc>,
+    method: Method,
+    stream: bool,
+    levels: usize,
+    notes: Vec<String>,
+    stats: Stats,
+    phases: PhaseClock,
+}
+
+fn front<'a>(
     scene: &'a Scene,
     bvh: &'a TriangleScene,
     points: &Points,
     options: &Options,
-    shard: Shard,
-    direct: Option<&DirectLight>,
-    progress: &(dyn Fn(Progress) + Sync),
-) -> Result<Plan<'a>, EstimateError> {
+) -> Result<Front<'a>, EstimateError> {
     if !(2..=MAX_BATCHES).contains(&options.batches) {
         return Err(EstimateError::Input(format!(
             "{} photon batches; a run takes 2 to {MAX_BATCHES}",
@@ -480,16 +513,118 @@ pub(super) fn plan<'a>(
         json!({"moved": snapped.moved, "largest_move_m": snapped.largest_move,
                "tolerance_m": snapped.tolerance, "outside_bounds": snapped.outside_bounds.len()}),
     );
-    let on_surfaces = Points {
+    let points = Points {
         positions: snapped.positions,
         ..points.clone()
     };
-    let points = &on_surfaces;
     let discs = points.discs(radius);
     let (method, stream) = choose_method(
-        points, radius, segments, scene, options, &mut notes, &mut stats,
+        &points, radius, segments, scene, options, &mut notes, &mut stats,
     );
-    let levels = levels_of(method, rule);
+    Ok(Front {
+        tracer,
+        settings,
+        source,
+        depth_from,
+        radius,
+        rule,
+        points,
+        discs,
+        method,
+        stream,
+        levels: levels_of(method, rule),
+        notes,
+        stats,
+        phases,
+    })
+}
+
+/// Whether a run clips its discs: DETP methods with sectors.
+fn clips(method: Method, options: &Options) -> bool {
+    options.clip_sectors > 0 && method.is_detp()
+}
+
+/// What a clip-stage shard computed: its share of the discs' supports (None when the run
+/// does not clip), with its notes, statistics and phase times.
+pub struct ClipStage {
+    pub share: Option<ClipShare>,
+    pub notes: Vec<String>,
+    pub stats: Stats,
+    pub phases: serde_json::Map<String, serde_json::Value>,
+}
+
+/// Shard `shard`'s share of the discs' clipping (discs i with i mod N = I): a sharded
+/// job's first stage, so that its trace shards clip nothing ([`plan`] with the shares).
+pub(super) fn clip_stage(
+    scene: &Scene,
+    bvh: &TriangleScene,
+    points: &Points,
+    options: &Options,
+    shard: Shard,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<ClipStage, EstimateError> {
+    let mut f = front(scene, bvh, points, options)?;
+    let share = clips(f.method, options).then(|| {
+        let owned = shard.points(f.discs.len()).count() as u64;
+        progress(Progress::Begin {
+            phase: "clipping discs",
+            total: owned,
+            unit: "discs",
+        });
+        let share = ClipShare::clipped(
+            &f.discs,
+            scene,
+            bvh,
+            options.clip_sectors,
+            (shard.index, shard.count),
+            &|n| progress(Progress::Advance(n)),
+        );
+        progress(Progress::End);
+        f.stats.insert(
+            "clip".into(),
+            json!({"sectors": share.sectors, "rays": share.rays_cast, "discs_clipped": owned}),
+        );
+        share
+    });
+    f.phases.lap("clip_seconds");
+    Ok(ClipStage {
+        share,
+        notes: f.notes,
+        stats: f.stats,
+        phases: f.phases.seconds,
+    })
+}
+
+/// Radius, method, memory checks, supports and the direct light of the shard's points;
+/// the supports put together from a clip stage's `shares` where they are given.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn plan<'a>(
+    scene: &'a Scene,
+    bvh: &'a TriangleScene,
+    points: &Points,
+    options: &Options,
+    shard: Shard,
+    direct: Option<&DirectLight>,
+    shares: Option<&[ClipShare]>,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Plan<'a>, EstimateError> {
+    let Front {
+        tracer,
+        settings,
+        source,
+        depth_from,
+        radius,
+        rule,
+        points,
+        discs,
+        method,
+        stream,
+        levels,
+        notes,
+        mut stats,
+        mut phases,
+    } = front(scene, bvh, points, options)?;
+    let segments = source.counts.segments_per_photon * source.photons as f64;
     check_plan_memory(
         method,
         stream,
@@ -502,11 +637,11 @@ pub(super) fn plan<'a>(
         &mut stats,
     )?;
     let support = supports(
-        &discs, levels, method, scene, bvh, options, progress, &mut stats,
-    );
+        &discs, levels, method, scene, bvh, options, shares, progress, &mut stats,
+    )?;
     phases.lap("clip_seconds");
     let direct = direct_light(
-        scene, bvh, points, options, shard, direct, progress, &mut stats,
+        scene, bvh, &points, options, shard, direct, progress, &mut stats,
     );
     phases.lap("direct_seconds");
     stats.insert("seed".into(), json!(options.seed));

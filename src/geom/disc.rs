@@ -84,6 +84,28 @@ pub fn crosses_soa(
     (cosine < -PARALLEL_EPSILON) & (t >= 0.0) & (t <= t_end) & (r2 <= disc.radius * disc.radius)
 }
 
+/// Where the segment crosses the disc, when it does: the crossing point relative to the
+/// centre and its squared distance from it — [`crosses`]'s decision and
+/// [`plane_meeting`]'s point from one evaluation, the same bits as each.
+#[inline(always)]
+pub fn crossing(origin: Vec3, direction: Vec3, t_end: f32, disc: &Disc) -> Option<([f32; 3], f32)> {
+    let (cosine, t, p) = plane_meeting(
+        origin.x,
+        origin.y,
+        origin.z,
+        direction.x,
+        direction.y,
+        direction.z,
+        disc,
+    );
+    let r2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
+    let crossed = (cosine < -PARALLEL_EPSILON)
+        & (t >= 0.0)
+        & (t <= t_end)
+        & (r2 <= disc.radius * disc.radius);
+    crossed.then_some((p, r2))
+}
+
 /// [`crosses_soa`] for vector arguments.
 #[inline(always)]
 pub fn crosses(origin: Vec3, direction: Vec3, t_end: f32, disc: &Disc) -> bool {
