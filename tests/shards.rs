@@ -551,13 +551,23 @@ fn a_merge_reads_the_parts_block_by_block_within_max_memory() {
 
 #[test]
 fn clip_shares_in_any_order_put_together_the_supports_of_clipping_every_disc() {
-    use detp::detp::clip::{ClipShare, DiscSupport};
+    use detp::detp::clip::{ClipShare, DiscSupport, Probes};
     // The room: walls, shelves and cabinets cut many sectors, and some points are sealed.
     let (scene, bvh) = common::generated("room");
     let points = detp::detp::points::samples(&scene, 301, 5);
     let discs = points.discs(0.05 * scene.bounds.diagonal());
     let whole = DiscSupport::clipped(&discs, &scene, &bvh, 32, &|_| {});
-    let share = |i| ClipShare::clipped(&discs, &scene, &bvh, 32, (i, 3), &|_| {});
+    let share = |i| {
+        ClipShare::clipped(
+            &discs,
+            &scene,
+            &bvh,
+            32,
+            (i, 3),
+            Probes::ProvenSkipped,
+            &|_| {},
+        )
+    };
     let shares = [share(2), share(0), share(1)];
     assert_eq!(
         shares
@@ -585,7 +595,15 @@ fn clip_shares_in_any_order_put_together_the_supports_of_clipping_every_disc() {
     let twice = [share(0), share(0), share(1)];
     let repeated = DiscSupport::from_shares(&discs, &twice).unwrap_err();
     assert!(repeated.contains("0/3 is given twice"), "{repeated}");
-    let other = ClipShare::clipped(&discs[1..], &scene, &bvh, 32, (2, 3), &|_| {});
+    let other = ClipShare::clipped(
+        &discs[1..],
+        &scene,
+        &bvh,
+        32,
+        (2, 3),
+        Probes::ProvenSkipped,
+        &|_| {},
+    );
     let foreign = DiscSupport::from_shares(&discs, &[share(0), share(1), other]).unwrap_err();
     assert!(foreign.contains("is not of this run"), "{foreign}");
 }

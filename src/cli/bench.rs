@@ -6,8 +6,8 @@
 use super::commands::{build_bvh, load_scene};
 use super::Failure;
 use super::{LightFlags, LoadFlags};
-use detp::detp::clip::DiscSupport;
 use detp::detp::clip::DEFAULT_SECTORS;
+use detp::detp::clip::{ClipShare, DiscSupport, Probes};
 use detp::detp::points::{self, Points, Radius};
 use detp::detp::scan::{scan, SegmentSlices};
 use detp::detp::{BuiltMethod, IndexReport, Method, MethodSettings};
@@ -706,16 +706,40 @@ fn support_and_direct_costs(scene: &Scene, bvh: &TriangleScene, pts: &Points, re
             rays / t / 1e6
         );
     };
+    // Each sector count both ways, in alternation, so that the machine's drift falls on
+    // both alike; the supports must be the same bits.
     for sectors in [8u32, 16, 32, 64] {
-        let mut times = Vec::new();
-        let mut rays = 0;
+        let mut times = [Vec::new(), Vec::new()];
+        let mut shares: [Option<ClipShare>; 2] = [None, None];
         for _ in 0..repeats.max(1) {
-            let start = Instant::now();
-            let support = DiscSupport::clipped(&discs, scene, bvh, sectors, &|_| {});
-            times.push(start.elapsed().as_secs_f64());
-            rays = support.rays_cast();
+            for (way, probes) in [Probes::Rays, Probes::ProvenSkipped]
+                .into_iter()
+                .enumerate()
+            {
+                let start = Instant::now();
+                let share =
+                    ClipShare::clipped(&discs, scene, bvh, sectors, (0, 1), probes, &|_| {});
+                times[way].push(start.elapsed().as_secs_f64());
+                shares[way] = Some(share);
+            }
         }
-        row(format!("clip, {sectors} sectors"), rays as f64, times);
+        let [rays, proven] = shares.map(|s| s.expect("at least one run"));
+        let same = if rays.free_squared == proven.free_squared {
+            "same supports"
+        } else {
+            "SUPPORTS DIFFER"
+        };
+        let [ray_times, proven_times] = times;
+        row(
+            format!("clip, {sectors} sectors, every probe a ray"),
+            rays.rays_cast as f64,
+            ray_times,
+        );
+        row(
+            format!("clip, {sectors} sectors, proven probes skipped ({same})"),
+            proven.rays_cast as f64,
+            proven_times,
+        );
     }
     let mut times = Vec::new();
     let mut rays = 0;

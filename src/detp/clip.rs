@@ -35,7 +35,7 @@
 use crate::embree::TriangleScene;
 use crate::geom::disc::{plane_meeting, Disc};
 use crate::geom::{offset_off_surface, orthonormal_basis};
-use crate::scene::Scene;
+use crate::scene::{AlphaMode, Scene};
 use glam::Vec3;
 use rayon::prelude::*;
 use std::f32::consts::PI;
@@ -90,7 +90,15 @@ impl DiscSupport {
         if sectors == 0 {
             return DiscSupport::whole(discs);
         }
-        let share = ClipShare::clipped(discs, scene, bvh, sectors, (0, 1), progress);
+        let share = ClipShare::clipped(
+            discs,
+            scene,
+            bvh,
+            sectors,
+            (0, 1),
+            Probes::ProvenSkipped,
+            progress,
+        );
         DiscSupport::from_shares(discs, std::slice::from_ref(&share))
             .expect("one share of every disc")
     }
@@ -360,6 +368,7 @@ impl ClipShare {
         bvh: &TriangleScene,
         sectors: u32,
         shard: (u32, u32),
+        probes: Probes,
         progress: &(dyn Fn(u64) + Sync),
     ) -> ClipShare {
         let k = sectors.max(1) as usize;
@@ -371,7 +380,7 @@ impl ClipShare {
         let per_disc: Vec<(Vec<f32>, u64)> = owned
             .par_iter()
             .map(|disc| {
-                let clipped = clip_disc(disc, scene, bvh, k);
+                let clipped = clip_disc(disc, scene, bvh, k, probes);
                 progress(1);
                 clipped
             })
@@ -388,13 +397,23 @@ impl ClipShare {
 }
 
 /// The squared free radius of each of `k` sectors of `disc`, and the rays cast.
-fn clip_disc(disc: &Disc, scene: &Scene, bvh: &TriangleScene, k: usize) -> (Vec<f32>, u64) {
+fn clip_disc(
+    disc: &Disc,
+    scene: &Scene,
+    bvh: &TriangleScene,
+    k: usize,
+    probes: Probes,
+) -> (Vec<f32>, u64) {
     let frame = orthonormal_basis(disc.normal);
     let origin = offset_off_surface(disc.centre, disc.normal, scene.extent());
     let (sin_raise, cos_raise) = RAISE_DEGREES.to_radians().sin_cos();
     let mut free = Vec::with_capacity(k);
     let mut backs = 0;
     let mut rays = 2 * k as u64;
+    let home = match probes {
+        Probes::Rays => None,
+        Probes::ProvenSkipped => home_triangle(scene, bvh, origin, disc, &mut rays),
+    };
     for s in 0..k {
         let angle = -PI + (s as f32 + 0.5) * (2.0 * PI / k as f32);
         let along = (angle.cos() * frame.0 + angle.sin() * frame.1).normalize();
@@ -416,7 +435,7 @@ fn clip_disc(disc: &Disc, scene: &Scene, bvh: &TriangleScene, k: usize) -> (Vec<
         if let Some(hit) = bvh.intersect(origin, raised, 0.0, raised_end) {
             reach = reach.min(hit.t * cos_raise);
         }
-        reach = surface_extent(bvh, origin, disc, along, reach, &mut rays);
+        reach = surface_extent(bvh, origin, disc, along, reach, home.as_ref(), &mut rays);
         free.push(reach * reach);
     }
     rays += 1;
@@ -538,23 +557,25 @@ const SURFACE_DROP: f32 = 0.25;
 /// the lift plus [`SURFACE_DROP`] of the distance, the surface has ended — a convex edge,
 /// a hole — and the plane beyond it is air, whose light is not this surface's. Counts the
 /// rays cast into `rays`.
+/// With a `home` triangle, a probe whose ray provably meets it is answered without
+/// casting it ([`surely_meets`]): the same answer, one ray fewer.
 fn surface_extent(
     bvh: &TriangleScene,
     origin: Vec3,
     disc: &Disc,
     along: Vec3,
     reach: f32,
+    home: Option<&[Vec3; 3]>,
     rays: &mut u64,
 ) -> f32 {
     let lift = (origin - disc.centre).length();
     let found = |at: f32, rays: &mut u64| {
+        let (start, length) = (origin + along * at, 2.0 * lift + SURFACE_DROP * at);
+        if home.is_some_and(|corners| surely_meets(corners, start, -disc.normal, length)) {
+            return true;
+        }
         *rays += 1;
-        bvh.occluded(
-            origin + along * at,
-            -disc.normal,
-            0.0,
-            2.0 * lift + SURFACE_DROP * at,
-        )
+        bvh.occluded(start, -disc.normal, 0.0, length)
     };
     let step = reach / SURFACE_PROBES as f32;
     for probe in 1..=SURFACE_PROBES {
@@ -580,6 +601,78 @@ fn surface_extent(
         }
     }
     reach
+}
+
+/// How the surface probes under each sector are answered; both give the same supports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Probes {
+    /// Every probe is a ray.
+    Rays,
+    /// A probe whose ray provably meets the opaque triangle under the disc's centre is
+    /// answered without casting it (the default): on a surface of large triangles most
+    /// probes are, and they are two thirds of a free disc's rays.
+    ProvenSkipped,
+}
+
+/// The opaque triangle straight under the lifted point `origin` (within twice the lift):
+/// the one the probes of [`Probes::ProvenSkipped`] are proven against. One ray.
+fn home_triangle(
+    scene: &Scene,
+    bvh: &TriangleScene,
+    origin: Vec3,
+    disc: &Disc,
+    rays: &mut u64,
+) -> Option<[Vec3; 3]> {
+    *rays += 1;
+    let lift = (origin - disc.centre).length();
+    let hit = bvh.intersect(origin, -disc.normal, 0.0, 2.0 * lift)?;
+    (scene.material_of(hit.triangle).alpha_mode == AlphaMode::Opaque)
+        .then(|| scene.triangle_vertices(hit.triangle))
+}
+
+/// Relative margins of [`surely_meets`]: a hundred times the rounding of Embree's f32
+/// triangle test (about 10⁻⁷ of the coordinates it subtracts), so that no kernel can
+/// answer otherwise.
+const PROOF_EDGE_MARGIN: f64 = 1e-5;
+const PROOF_DISTANCE_MARGIN: f64 = 1e-6;
+
+/// Whether the ray `start + t·direction`, 0 ≤ t ≤ `length`, meets the triangle `corners`
+/// so clearly that every Embree kernel finds a hit: in f64, its foot lies inside the
+/// triangle by [`PROOF_EDGE_MARGIN`] of the triangle's size, the lift and the coordinates'
+/// magnitude from every edge, at a distance within the range by [`PROOF_DISTANCE_MARGIN`] of
+/// the same, and the ray meets the plane at no grazing angle. False proves nothing.
+fn surely_meets(corners: &[Vec3; 3], start: Vec3, direction: Vec3, length: f32) -> bool {
+    let [v0, v1, v2] = corners.map(|c| c.as_dvec3());
+    let (o, d) = (start.as_dvec3(), direction.as_dvec3());
+    let (e1, e2) = (v1 - v0, v2 - v0);
+    let normal = e1.cross(e2);
+    let twice_area = normal.length();
+    let p = d.cross(e2);
+    let det = e1.dot(p);
+    // At least 60° from grazing: the barycentrics are then well conditioned.
+    let grazing = det.abs() < 0.5 * twice_area * d.length();
+    if grazing || !det.is_finite() || twice_area == 0.0 {
+        return false;
+    }
+    let s = o - v0;
+    let q = s.cross(e1);
+    let (u, v) = (s.dot(p) / det, d.dot(q) / det);
+    let t = e2.dot(q) / det;
+    let edges = [v2 - v1, v2 - v0, v1 - v0];
+    let longest = edges.iter().map(|e| e.length()).fold(0.0, f64::max);
+    let magnitude = [v0, v1, v2, o]
+        .iter()
+        .map(|c| c.abs().max_element())
+        .fold(0.0, f64::max);
+    let scale = longest + f64::from(length) + magnitude;
+    // Barycentric w of each corner times the height over its opposite edge is the foot's
+    // distance from that edge.
+    let inside = [1.0 - u - v, u, v]
+        .iter()
+        .zip(&edges)
+        .all(|(&w, e)| w * twice_area / e.length() >= PROOF_EDGE_MARGIN * scale);
+    let margin = PROOF_DISTANCE_MARGIN * scale;
+    inside && t >= margin && t <= f64::from(length) - margin
 }
 
 /// πd² in f64.
