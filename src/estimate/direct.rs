@@ -58,9 +58,19 @@ pub struct DirectLight {
     pub area_samples: u64,
 }
 
+/// An emissive triangle as its samples need it, computed once rather than per sample.
+struct Emitter {
+    triangle: u32,
+    corners: [Vec3; 3],
+    area: f32,
+    /// Unit geometric normal (from the winding).
+    normal: Vec3,
+    double_sided: bool,
+}
+
 /// Emissive triangles with a power CDF.
 struct AreaEmitters {
-    triangles: Vec<u32>,
+    emitters: Vec<Emitter>,
     /// Cumulative power weight (W, summed over RGB), ending at `total`.
     cdf: Vec<f64>,
     total: f64,
@@ -68,31 +78,38 @@ struct AreaEmitters {
 
 impl AreaEmitters {
     fn new(scene: &Scene) -> AreaEmitters {
-        let mut triangles = Vec::new();
+        let mut emitters = Vec::new();
         let mut cdf = Vec::new();
         let mut total = 0.0;
         for t in scene.emissive_triangles() {
             let weight = scene.triangle_emitted_power(t).as_dvec3().element_sum();
             if weight > 0.0 {
                 total += weight;
-                triangles.push(t);
+                let (area, normal) = scene.triangle_area_normal(t);
+                emitters.push(Emitter {
+                    triangle: t,
+                    corners: scene.triangle_vertices(t),
+                    area,
+                    normal,
+                    double_sided: scene.material_of(t).double_sided,
+                });
                 cdf.push(total);
             }
         }
         AreaEmitters {
-            triangles,
+            emitters,
             cdf,
             total,
         }
     }
 
     fn is_empty(&self) -> bool {
-        self.triangles.is_empty()
+        self.emitters.is_empty()
     }
 
     /// The emitter at `u` ∈ [0, 1) of the CDF, its selection probability, and where `u`
     /// falls within its share (∈ [0, 1)), which becomes an area coordinate.
-    fn select(&self, u: f64) -> (u32, f64, f32) {
+    fn select(&self, u: f64) -> (&Emitter, f64, f32) {
         let x = u * self.total;
         let k = self
             .cdf
@@ -101,7 +118,7 @@ impl AreaEmitters {
         let below = if k == 0 { 0.0 } else { self.cdf[k - 1] };
         let weight = self.cdf[k] - below;
         let within = ((x - below) / weight).clamp(0.0, 1.0 - f64::EPSILON) as f32;
-        (self.triangles[k], weight / self.total, within)
+        (&self.emitters[k], weight / self.total, within)
     }
 }
 
@@ -188,9 +205,9 @@ impl Sampler<'_> {
         for (j, column) in permutation(rng).into_iter().enumerate() {
             let u1 = (j as f64 + rng.uniform_f64()) / m as f64;
             let u2 = ((f32::from(column) + rng.uniform()) / m as f32).min(1.0 - f32::EPSILON);
-            let (t, probability, within) = self.area.select(u1);
-            let [a, b, c] = self.scene.triangle_vertices(t);
-            let (area, light_normal) = self.scene.triangle_area_normal(t);
+            let (emitter, probability, within) = self.area.select(u1);
+            let [a, b, c] = emitter.corners;
+            let (area, light_normal) = (emitter.area, emitter.normal);
             let su = within.sqrt();
             let y = a * (1.0 - su) + b * (su * (1.0 - u2)) + c * (su * u2);
             let d = y - p;
@@ -201,9 +218,8 @@ impl Sampler<'_> {
             let r = r2.sqrt();
             let w = d / r;
             let cos_x = n.dot(w);
-            let material = self.scene.material_of(t);
             let facing = -light_normal.dot(w);
-            let cos_y = if material.double_sided {
+            let cos_y = if emitter.double_sided {
                 facing.abs()
             } else {
                 facing
@@ -218,7 +234,9 @@ impl Sampler<'_> {
             }
             // Le·cos·cos/r² over the area density p_emitter / A_triangle.
             let weight = f64::from(cos_x * cos_y / r2) * f64::from(area) / probability;
-            let emitted = self.scene.emission_at(t, su * (1.0 - u2), su * u2);
+            let emitted = self
+                .scene
+                .emission_at(emitter.triangle, su * (1.0 - u2), su * u2);
             sum += emitted.as_dvec3() * weight;
         }
         sum / m as f64
