@@ -657,6 +657,17 @@ fn a_clip_stage_clips_each_disc_once_and_its_trace_shards_merge_to_the_single_ru
     }
     assert_eq!(single_stats["clip"]["rays"].as_u64(), Some(clip_rays));
     assert!(!out.exists(), "a clip shard writes no output");
+    // `detp merge --check` reads clip files: sound, then one byte changed in a copy.
+    let checked = detp_ok(&["merge", "--check", &clipped[1]]);
+    assert!(String::from_utf8_lossy(&checked.stdout).contains("clip share 0/3 of job"));
+    let damaged = d.join("damaged.clip");
+    let mut bytes = std::fs::read(&clipped[1]).unwrap();
+    let last = bytes.len() - 9;
+    bytes[last] ^= 1;
+    std::fs::write(&damaged, &bytes).unwrap();
+    let refused = detp(&["merge", "--check", &text(&damaged)]);
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&refused.stdout).contains("checksum does not match"));
 
     // Trace shards (4 of them: the stages need not have the same count) clip nothing.
     let mut parts = Vec::new();

@@ -6,6 +6,7 @@
 use super::irradiance::Merged;
 use super::{execute_sharded, progress, Cli, Command, Failure};
 use clap::Parser;
+use detp::estimate::clip_file::{read_clip_file, CLIP_FILE_MAGIC};
 use detp::estimate::partial::{open_partial_file, OpenPartialFile};
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -169,6 +170,14 @@ fn merge_command(recorded: &[String], args: &MergeArgs) -> Vec<String> {
     line
 }
 
+/// Whether `path` begins as a clip stage's file does.
+fn is_clip_file(path: &std::path::Path) -> bool {
+    use std::io::Read;
+    let mut magic = [0u8; 8];
+    std::fs::File::open(path).is_ok_and(|mut f| f.read_exact(&mut magic).is_ok())
+        && &magic == CLIP_FILE_MAGIC
+}
+
 pub fn run(args: &MergeArgs, memory_limit: u64) -> Result<(), Failure> {
     let read = read_all(&args.parts);
     if args.check {
@@ -188,6 +197,26 @@ pub fn run(args: &MergeArgs, memory_limit: u64) -> Result<(), Failure> {
                     f.file.part.points,
                     f.file.part.kernels
                 ),
+                Err(_) if is_clip_file(path) => match read_clip_file(path) {
+                    Ok(c) => println!(
+                        "{}: clip share {}/{} of job {:016x}, {}: ok",
+                        path.display(),
+                        c.shard.0,
+                        c.shard.1,
+                        c.digest,
+                        c.share
+                            .map_or("the run clips no discs".to_string(), |s| format!(
+                                "{} of {} discs in {} sectors",
+                                s.free_squared.len() / s.sectors as usize,
+                                s.discs,
+                                s.sectors
+                            ))
+                    ),
+                    Err(e) => {
+                        damaged += 1;
+                        println!("{e}");
+                    }
+                },
                 Err(e) => {
                     damaged += 1;
                     println!("{e}");

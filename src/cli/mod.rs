@@ -183,7 +183,7 @@ struct MergeFlags {
     #[arg(long, value_name = "FILE.png")]
     preview: Option<PathBuf>,
     /// Only check each file (format, size, checksum) and print its shard and job; exit 2
-    /// if any is damaged. Writes nothing.
+    /// if any is damaged. Writes nothing. Takes a clip stage's files (FILE.clip) too.
     #[arg(long)]
     check: bool,
 }

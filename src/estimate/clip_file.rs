@@ -34,7 +34,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 pub const CLIP_FILE_VERSION: u32 = 1;
-const MAGIC: &[u8; 8] = b"DETPCLIP";
+/// The first 8 bytes of every clip file.
+pub const CLIP_FILE_MAGIC: &[u8; 8] = b"DETPCLIP";
 const HEADER_BYTES: usize = 64;
 
 /// A clip file as read: the job it belongs to and its share.
@@ -75,7 +76,7 @@ pub fn write_clip_file(
         (s.sectors, s.discs, s.radius, s.rays_cast)
     });
     let mut out = Vec::with_capacity(HEADER_BYTES + text.len() + 16);
-    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(CLIP_FILE_MAGIC);
     out.extend_from_slice(&CLIP_FILE_VERSION.to_le_bytes());
     out.extend_from_slice(&shard.0.to_le_bytes());
     out.extend_from_slice(&shard.1.to_le_bytes());
@@ -135,7 +136,7 @@ pub fn read_clip_file(path: &Path) -> Result<ClipFile, ClipFileError> {
         problem,
     };
     let bytes = std::fs::read(path).map_err(|e| fail(format!("cannot read ({e})")))?;
-    if bytes.len() < HEADER_BYTES + 8 || &bytes[..8] != MAGIC {
+    if bytes.len() < HEADER_BYTES + 8 || &bytes[..8] != CLIP_FILE_MAGIC {
         return Err(fail("not a detp clip file (no DETPCLIP header)".into()));
     }
     let (body, tail) = bytes.split_at(bytes.len() - 8);
