@@ -33,7 +33,7 @@
 //! (which faces are front); it knows nothing of methods or photons.
 
 use crate::embree::TriangleScene;
-use crate::geom::disc::{plane_meeting, Disc};
+use crate::geom::disc::{meeting, Disc};
 use crate::geom::{offset_off_surface, orthonormal_basis};
 use crate::scene::{AlphaMode, Scene};
 use glam::Vec3;
@@ -291,16 +291,7 @@ impl DiscSupport {
         if self.sectors == 0 && self.levels == 1 {
             return Some(0);
         }
-        let (_, _, p) = plane_meeting(
-            origin.x,
-            origin.y,
-            origin.z,
-            direction.x,
-            direction.y,
-            direction.z,
-            disc,
-        );
-        let r2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
+        let (_, _, p, r2) = meeting(origin, direction, disc);
         self.ring_at(index, disc, p, r2, self.inner_squared(index))
     }
 
@@ -774,7 +765,7 @@ mod tests {
         origin: Vec3,
         direction: Vec3,
     ) -> Option<usize> {
-        let (_, _, [px, py, pz]) = plane_meeting(
+        let (_, _, [px, py, pz]) = crate::geom::disc::plane_meeting(
             origin.x,
             origin.y,
             origin.z,

@@ -462,6 +462,8 @@ struct Front<'a> {
     tracer: Tracer<'a>,
     settings: TraceSettings,
     source: PhotonSource,
+    /// Segments DETP will count, over the run (from the pilot).
+    segments: f64,
     depth_from: u8,
     radius: f32,
     rule: RadiusRule,
@@ -525,6 +527,7 @@ fn front<'a>(
         tracer,
         settings,
         source,
+        segments,
         depth_from,
         radius,
         rule,
@@ -613,6 +616,7 @@ pub(super) fn plan<'a>(
         tracer,
         settings,
         source,
+        segments,
         depth_from,
         radius,
         rule,
@@ -625,7 +629,6 @@ pub(super) fn plan<'a>(
         mut stats,
         mut phases,
     } = front(scene, bvh, points, options)?;
-    let segments = source.counts.segments_per_photon * source.photons as f64;
     check_plan_memory(
         method,
         stream,

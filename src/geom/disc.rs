@@ -78,17 +78,28 @@ pub fn crosses_soa(
     t_end: f32,
     disc: &Disc,
 ) -> bool {
-    let (cosine, t, [px, py, pz]) = plane_meeting(ox, oy, oz, dx, dy, dz, disc);
-    let r2 = px * px + py * py + pz * pz;
-    // Non-short-circuit `&`: no branches, so loops over lanes vectorise.
-    (cosine < -PARALLEL_EPSILON) & (t >= 0.0) & (t <= t_end) & (r2 <= disc.radius * disc.radius)
+    let (cosine, t, p) = plane_meeting(ox, oy, oz, dx, dy, dz, disc);
+    decides(cosine, t, t_end, squared_length(p), disc.radius)
 }
 
-/// Where the segment crosses the disc, when it does: the crossing point relative to the
-/// centre and its squared distance from it — [`crosses`]'s decision and
-/// [`plane_meeting`]'s point from one evaluation, the same bits as each.
+/// The kernel's three conditions on [`plane_meeting`]'s cosine and t and the point's
+/// squared distance `r2` from the centre. Non-short-circuit `&`: no branches, so loops
+/// over lanes vectorise.
 #[inline(always)]
-pub fn crossing(origin: Vec3, direction: Vec3, t_end: f32, disc: &Disc) -> Option<([f32; 3], f32)> {
+fn decides(cosine: f32, t: f32, t_end: f32, r2: f32, radius: f32) -> bool {
+    (cosine < -PARALLEL_EPSILON) & (t >= 0.0) & (t <= t_end) & (r2 <= radius * radius)
+}
+
+/// |p|², summed x, y, z: the one order every caller uses.
+#[inline(always)]
+fn squared_length(p: [f32; 3]) -> f32 {
+    p[0] * p[0] + p[1] * p[1] + p[2] * p[2]
+}
+
+/// [`plane_meeting`] for vector arguments, with the point's squared distance from the
+/// centre: `(cosine, t, p, |p|²)`.
+#[inline(always)]
+pub fn meeting(origin: Vec3, direction: Vec3, disc: &Disc) -> (f32, f32, [f32; 3], f32) {
     let (cosine, t, p) = plane_meeting(
         origin.x,
         origin.y,
@@ -98,12 +109,16 @@ pub fn crossing(origin: Vec3, direction: Vec3, t_end: f32, disc: &Disc) -> Optio
         direction.z,
         disc,
     );
-    let r2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
-    let crossed = (cosine < -PARALLEL_EPSILON)
-        & (t >= 0.0)
-        & (t <= t_end)
-        & (r2 <= disc.radius * disc.radius);
-    crossed.then_some((p, r2))
+    (cosine, t, p, squared_length(p))
+}
+
+/// Where the segment crosses the disc, when it does: the crossing point relative to the
+/// centre and its squared distance from it — [`crosses`]'s decision and
+/// [`plane_meeting`]'s point from one evaluation, the same bits as each.
+#[inline(always)]
+pub fn crossing(origin: Vec3, direction: Vec3, t_end: f32, disc: &Disc) -> Option<([f32; 3], f32)> {
+    let (cosine, t, p, r2) = meeting(origin, direction, disc);
+    decides(cosine, t, t_end, r2, disc.radius).then_some((p, r2))
 }
 
 /// [`crosses_soa`] for vector arguments.
