@@ -181,7 +181,13 @@ fn irradiance_methods_write_the_same_csv_and_stats() {
     .status
     .success());
     let mut outputs = Vec::new();
-    for method in ["raw", "sphere-cache", "disc-embree", "disc-octree"] {
+    for method in [
+        "raw",
+        "sphere-cache",
+        "disc-embree",
+        "disc-octree",
+        "disc-bvh",
+    ] {
         let out = dir.path().join(format!("{method}.csv"));
         let stats = dir.path().join(format!("{method}.json"));
         let run = detp(&[
@@ -224,7 +230,7 @@ fn irradiance_methods_write_the_same_csv_and_stats() {
         "--samples",
         "300",
         "--method",
-        "disc-embree",
+        "disc-bvh",
         "--photons",
         "5e4",
         "--seed",

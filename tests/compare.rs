@@ -185,7 +185,14 @@ fn compare_writes_csv_markdown_and_plots_whose_numbers_hold_together() {
         .and_then(|x| x.parse().ok())
         .unwrap_or_else(|| panic!("no 8 % headline in\n{md}"));
     let detp_rows = rows.iter().filter(|r| {
-        ["raw", "sphere-cache", "disc-embree", "disc-octree"].contains(&r["estimator"].as_str())
+        [
+            "raw",
+            "sphere-cache",
+            "disc-embree",
+            "disc-bvh",
+            "disc-octree",
+        ]
+        .contains(&r["estimator"].as_str())
     });
     let fewest = detp_rows
         .filter(|r| num(r, "weighted_rmse") <= 0.08)

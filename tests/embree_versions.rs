@@ -87,6 +87,7 @@ fn embree_3_and_4_give_the_same_rays_and_irradiance() {
         Method::SphereCache,
         Method::DiscEmbree,
         Method::DiscOctree,
+        Method::DiscBvh,
     ] {
         let options = Options {
             method: MethodChoice::Fixed(method),

@@ -620,7 +620,13 @@ fn every_detp_method_renders_the_same_picture() {
     let dir = tempfile::tempdir().unwrap();
     let (scene, _, _) = grid_scene(dir.path());
     let mut pictures = Vec::new();
-    for method in ["raw", "sphere-cache", "disc-embree", "disc-octree"] {
+    for method in [
+        "raw",
+        "sphere-cache",
+        "disc-embree",
+        "disc-bvh",
+        "disc-octree",
+    ] {
         let out = dir.path().join(format!("{method}.exr"));
         detp_ok(&[
             "render",

@@ -111,7 +111,7 @@ fn streaming_is_suggested_when_stored_rays_do_not_fit() {
         .output()
         .unwrap();
     assert_eq!(run.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&run.stderr).contains("disc-embree, which streams"));
+    assert!(String::from_utf8_lossy(&run.stderr).contains("disc-embree, which stream rays"));
     // Streaming needs no ray store: the same photon count runs.
     let run = detp()
         .args([

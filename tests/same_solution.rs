@@ -1,9 +1,9 @@
 //! Paper §4: "for any given scene and set of rays, they will calculate the same solution".
-//! Here: raw, sphere cache, disc indexing in Embree and in the octree find the identical
-//! set of (segment, disc) crossings and bit for bit the same irradiance, on the Cornell box
-//! and a tree, for d ∈ {0.5, 1, 4, 16} % and Q ∈ {0.3, 0.65, 0.9}, over whole discs and
-//! discs clipped by the geometry; streaming disc-embree equals stored, for all segments
-//! and for the bounced ones only; the whole pipeline gives bit-identical irradiance with
+//! Here: raw, sphere cache, disc indexing in Embree, in detp's own BVH and in the octree
+//! find the identical set of (segment, disc) crossings and bit for bit the same irradiance,
+//! on the Cornell box and a tree, for d ∈ {0.5, 1, 4, 16} % and Q ∈ {0.3, 0.65, 0.9}, over
+//! whole discs and discs clipped by the geometry; streaming through either disc BVH equals
+//! stored, for all segments and for the bounced ones only; the whole pipeline gives bit-identical irradiance with
 //! every method, direct light either way, clipping on and off and a fixed or a per-point
 //! radius; the crossings' rings (the nested radii d/2ˡ each point's radius is chosen from)
 //! are the same bits in every method too; and the same holds on random discs and segments
@@ -87,6 +87,7 @@ fn check_methods_with(
         (Method::SphereCache, 0.9),
         (Method::DiscEmbree, 0.65),
         (Method::DiscOctree, 0.65),
+        (Method::DiscBvh, 0.65),
     ];
     for (method, q) in runs {
         let name = format!("{name} Q={q}");
@@ -193,7 +194,7 @@ fn tree_all_methods_agree_exactly() {
 }
 
 #[test]
-fn streaming_disc_embree_equals_stored_rays_at_any_thread_count() {
+fn streaming_equals_stored_rays_at_any_thread_count_in_both_disc_bvhs() {
     let path = cornell_path();
     let scene = load_scene(&path);
     let bvh = bvh(&scene);
@@ -220,9 +221,10 @@ fn streaming_disc_embree_equals_stored_rays_at_any_thread_count() {
         } else {
             assert!(rays.iter().all(|s| s.depth >= 1) && !rays.is_empty());
         }
-        let index = disc_index::DiscIndex::new(&device, &discs, &support).unwrap();
-        let stored = disc_index::estimate(&rays, &index, false);
-        for threads in [1, 2] {
+        let embree = disc_index::DiscIndex::new(&device, &discs, &support).unwrap();
+        let stored = disc_index::estimate(&rays, &embree, false);
+        let native = disc_index::DiscIndex::native(&discs, &support).unwrap();
+        for (index, threads) in [(&embree, 1), (&embree, 2), (&native, 1), (&native, 2)] {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
@@ -231,7 +233,7 @@ fn streaming_disc_embree_equals_stored_rays_at_any_thread_count() {
                 disc_index::estimate_streaming(
                     &tracer,
                     &settings,
-                    &index,
+                    index,
                     subset,
                     min_depth,
                     &|_| {},
@@ -239,7 +241,9 @@ fn streaming_disc_embree_equals_stored_rays_at_any_thread_count() {
             });
             assert!(
                 streamed.power == stored.power,
-                "{threads} threads, depth ≥ {min_depth}: streaming differs from stored"
+                "{threads} threads, depth ≥ {min_depth}, native BVH {}: streaming differs from \
+                 Embree's BVH on stored rays",
+                index.native_bytes().is_some()
             );
             assert_eq!(streamed.crossings, stored.crossings);
         }
@@ -275,7 +279,12 @@ fn the_pipeline_gives_the_same_irradiance_with_every_method_in_every_mode() {
             .bias
             .iter()
             .all(|b| b.is_finite() && b.min_element() >= 0.0));
-        for method in [Method::SphereCache, Method::DiscEmbree, Method::DiscOctree] {
+        for method in [
+            Method::SphereCache,
+            Method::DiscEmbree,
+            Method::DiscOctree,
+            Method::DiscBvh,
+        ] {
             let got = run(method);
             assert!(
                 got.irradiance == oracle.irradiance
@@ -322,7 +331,12 @@ proptest! {
         let s = MethodSettings { q, octree_depth: None, scene_radius: 2.0 * 3f32.sqrt() };
         let whole = DiscSupport::whole(&discs);
         let (oracle, _) = estimate(Method::Raw, &rays, &discs, &whole, &s, &device, true).unwrap();
-        for method in [Method::SphereCache, Method::DiscEmbree, Method::DiscOctree] {
+        for method in [
+            Method::SphereCache,
+            Method::DiscEmbree,
+            Method::DiscOctree,
+            Method::DiscBvh,
+        ] {
             let (got, _) = estimate(method, &rays, &discs, &whole, &s, &device, true).unwrap();
             prop_assert_eq!(got.sorted_pairs(), oracle.sorted_pairs(), "{}", method);
             prop_assert!(got.power == oracle.power, "{}", method);
@@ -363,7 +377,12 @@ proptest! {
         let s = settings(&scene, 0.65);
         for support in [DiscSupport::whole(&discs), DiscSupport::clipped(&discs, &scene, &bvh, 16, &|_| {})] {
             let (oracle, _) = estimate(Method::Raw, &rays, &discs, &support, &s, &device, true).unwrap();
-            for method in [Method::SphereCache, Method::DiscEmbree, Method::DiscOctree] {
+            for method in [
+            Method::SphereCache,
+            Method::DiscEmbree,
+            Method::DiscOctree,
+            Method::DiscBvh,
+        ] {
                 let (got, _) = estimate(method, &rays, &discs, &support, &s, &device, true).unwrap();
                 prop_assert_eq!(got.sorted_pairs(), oracle.sorted_pairs(), "{}", method);
                 prop_assert!(got.power == oracle.power, "{}", method);

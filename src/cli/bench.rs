@@ -462,7 +462,7 @@ fn index_bytes(report: &IndexReport, device: &Device, embree_before: u64, thread
             device.memory_peak_bytes().saturating_sub(embree_before)
                 + (*discs * std::mem::size_of::<Disc>()) as u64
         }
-        IndexReport::DiscOctree { bytes, .. } => *bytes as u64,
+        IndexReport::DiscOctree { bytes, .. } | IndexReport::DiscBvh { bytes, .. } => *bytes as u64,
     }
 }
 

@@ -287,7 +287,7 @@ enum BenchCommand {
         #[arg(
             long,
             value_delimiter = ',',
-            default_value = "raw,sphere-cache,disc-embree,disc-octree"
+            default_value = "raw,sphere-cache,disc-embree,disc-bvh,disc-octree"
         )]
         methods: Vec<detp::detp::Method>,
         /// Timed runs per configuration; the median is reported.
@@ -429,7 +429,8 @@ fn parse_length(text: &str) -> Result<detp::detp::points::Radius, String> {
 /// How irradiance is estimated (`detp irradiance`, `detp render`).
 #[derive(clap::Args)]
 struct EstimationFlags {
-    /// raw | sphere-cache | disc-embree | disc-octree (DETP, all the same solution),
+    /// raw | sphere-cache | disc-embree | disc-bvh (detp's own disc BVH) | disc-octree
+    /// (DETP, all the same solution),
     /// photon-map (Jensen's k nearest landings, a peer), landing (the landings within
     /// --radius of the point, from its front, over πd²: a peer with standard errors), or
     /// auto (a DETP method chosen from r = Δx/d and the sphere cache's inner-sphere size;
@@ -677,7 +678,7 @@ struct CompareFlags {
     #[arg(long, value_name = "N", default_value = "16384", value_parser = parse_count)]
     reference_spp: u64,
     /// Estimators (comma-separated): auto (the DETP method --method auto picks), raw,
-    /// sphere-cache, disc-embree, disc-octree (DETP), photon-map, landing (peers). All run
+    /// sphere-cache, disc-embree, disc-bvh, disc-octree (DETP), photon-map, landing (peers). All run
     /// through the same pipeline on the same photons, with the same direct light by shadow
     /// rays, computed once and timed into each one's seconds.
     #[arg(

@@ -1,5 +1,8 @@
-//! Disc indexing in Embree (paper §2.3): the discs are user geometry in a second BVH and
-//! every segment is traced through it, adding its power to every disc it crosses.
+//! Disc indexing (paper §2.3): the discs go into a BVH and every segment is traced through
+//! it, adding its power to every disc it crosses. Two BVHs answer the same queries: Embree's,
+//! with the discs as user geometry in a second scene (`disc-embree`), and detp's own
+//! four-wide one ([`super::disc_bvh`], `disc-bvh`), which spares Embree's per-candidate
+//! callback.
 //!
 //! The index holds the discs, their supports and their sums in Z-order ([`DiscIndex`]): a
 //! segment's candidates are discs near one another, so in Z-order their data share cache
@@ -14,6 +17,7 @@
 //! result is the same at any thread count, and the same as the point-major methods'.
 
 use super::clip::DiscSupport;
+use super::disc_bvh::DiscBvh;
 use super::{apply_in_segment_order, morton, slot, Crossings, SEGMENT_BLOCK};
 use crate::embree::{Crossing, Device, DiscScene, EmbreeError};
 use crate::geom::disc::Disc;
@@ -24,19 +28,50 @@ use rayon::prelude::*;
 /// The discs' BVH, with the discs and their supports in Z-order.
 pub struct DiscIndex {
     /// The discs in Z-order.
-    scene: DiscScene,
+    bvh: Bvh,
     /// The supports in the same order.
     support: DiscSupport,
     /// `order[i]`: the caller's index of Z-order disc i.
     order: Vec<u32>,
 }
 
+/// Which BVH holds the discs.
+enum Bvh {
+    Embree(DiscScene),
+    Native(DiscBvh),
+}
+
 impl DiscIndex {
-    /// The BVH over `discs` with their supports `support` (in the same order).
+    /// Embree's BVH over `discs` with their supports `support` (in the same order).
     pub fn new(
         device: &Device,
         discs: &[Disc],
         support: &DiscSupport,
+    ) -> Result<DiscIndex, EmbreeError> {
+        DiscIndex::build(discs, support, |sorted, inner| {
+            Ok(Bvh::Embree(DiscScene::new(device, sorted, inner)?))
+        })
+    }
+
+    /// detp's own BVH over `discs` with their supports `support` (in the same order).
+    pub fn native(discs: &[Disc], support: &DiscSupport) -> Result<DiscIndex, EmbreeError> {
+        if discs
+            .iter()
+            .any(|d| !(d.centre.is_finite() && d.normal.is_finite() && d.radius.is_finite()))
+        {
+            return Err(EmbreeError::Input(
+                "a disc has a non-finite centre, normal or radius".into(),
+            ));
+        }
+        DiscIndex::build(discs, support, |sorted, inner| {
+            Ok(Bvh::Native(DiscBvh::new(sorted, inner)))
+        })
+    }
+
+    fn build(
+        discs: &[Disc],
+        support: &DiscSupport,
+        bvh: impl FnOnce(&[Disc], &[f32]) -> Result<Bvh, EmbreeError>,
     ) -> Result<DiscIndex, EmbreeError> {
         let centres: Vec<Vec3> = discs.iter().map(|d| d.centre).collect();
         let order = morton::order(&centres);
@@ -48,7 +83,7 @@ impl DiscIndex {
             .map(|d| support.inner_squared(d))
             .collect();
         Ok(DiscIndex {
-            scene: DiscScene::new(device, &sorted, &inner)?,
+            bvh: bvh(&sorted, &inner)?,
             support,
             order,
         })
@@ -57,6 +92,31 @@ impl DiscIndex {
     /// Discs indexed.
     pub fn disc_count(&self) -> usize {
         self.order.len()
+    }
+
+    /// Bytes of detp's own BVH (nodes and disc records); None for Embree's, which does
+    /// not say.
+    pub fn native_bytes(&self) -> Option<usize> {
+        match &self.bvh {
+            Bvh::Embree(_) => None,
+            Bvh::Native(bvh) => Some(bvh.memory_bytes()),
+        }
+    }
+
+    /// Every crossing of the segment with an indexed disc (Z-order indices), and the
+    /// ray–disc tests it took.
+    #[inline]
+    fn crossings<F: FnMut(Crossing)>(
+        &self,
+        origin: Vec3,
+        direction: Vec3,
+        t_end: f32,
+        visit: &mut F,
+    ) -> u32 {
+        match &self.bvh {
+            Bvh::Embree(scene) => scene.crossings(origin, direction, t_end, visit),
+            Bvh::Native(bvh) => bvh.crossings(origin, direction, t_end, visit),
+        }
     }
 
     /// Ring sums kept in Z-order, handed back in the caller's order; pairs name the
@@ -95,9 +155,9 @@ fn window() -> usize {
 
 /// The crossings of stored `rays` with the indexed discs' supports.
 pub fn estimate(rays: &RaySet, index: &DiscIndex, record_pairs: bool) -> Crossings {
-    let (scene, support) = (&index.scene, &index.support);
+    let support = &index.support;
     let levels = support.levels();
-    let mut out = Crossings::empty(scene.len(), levels, record_pairs);
+    let mut out = Crossings::empty(index.disc_count(), levels, record_pairs);
     let blocks = rays.len().div_ceil(SEGMENT_BLOCK);
     for window in (0..blocks).collect::<Vec<_>>().chunks(window()) {
         let lists: Vec<(Vec<(u32, u32)>, u64)> = window
@@ -110,7 +170,7 @@ pub fn estimate(rays: &RaySet, index: &DiscIndex, record_pairs: bool) -> Crossin
                     let origin = Vec3::new(rays.origin_x[s], rays.origin_y[s], rays.origin_z[s]);
                     let direction = Vec3::new(rays.dir_x[s], rays.dir_y[s], rays.dir_z[s]);
                     tests +=
-                        u64::from(scene.crossings(origin, direction, rays.t_end[s], &mut |c| {
+                        u64::from(index.crossings(origin, direction, rays.t_end[s], &mut |c| {
                             if let Some(ring) = admitted(support, &c) {
                                 list.push((slot(c.index, ring, levels), s as u32))
                             }
@@ -144,9 +204,9 @@ pub fn estimate_streaming(
     min_depth: u8,
     progress: &(dyn Fn(u64) + Sync),
 ) -> (Crossings, TraceStats) {
-    let (scene, support) = (&index.scene, &index.support);
+    let support = &index.support;
     let levels = support.levels();
-    let mut out = Crossings::empty(scene.len(), levels, false);
+    let mut out = Crossings::empty(index.disc_count(), levels, false);
     let mut trace_stats = TraceStats::default();
     let count = subset.len(settings.photons);
     let chunks = count.div_ceil(TRACE_CHUNK);
@@ -159,19 +219,20 @@ pub fn estimate_streaming(
                 let mut list = Vec::new();
                 let mut tests = 0u64;
                 let mut stats = TraceStats::default();
-                for index in range.map(|k| subset.first + k * subset.step) {
-                    let photon = tracer.trace_photon(index, settings, min_depth, &mut |seg| {
-                        tests += u64::from(scene.crossings(
-                            seg.origin,
-                            seg.direction,
-                            seg.t_end,
-                            &mut |c| {
-                                if let Some(ring) = admitted(support, &c) {
-                                    list.push((slot(c.index, ring, levels), seg.power))
-                                }
-                            },
-                        ));
-                    });
+                for photon_index in range.map(|k| subset.first + k * subset.step) {
+                    let photon =
+                        tracer.trace_photon(photon_index, settings, min_depth, &mut |seg| {
+                            tests += u64::from(index.crossings(
+                                seg.origin,
+                                seg.direction,
+                                seg.t_end,
+                                &mut |c| {
+                                    if let Some(ring) = admitted(support, &c) {
+                                        list.push((slot(c.index, ring, levels), seg.power))
+                                    }
+                                },
+                            ));
+                        });
                     stats.add(&photon);
                 }
                 progress(done);

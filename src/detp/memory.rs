@@ -62,6 +62,8 @@ pub fn index_bytes(plan: &IndexPlan, scene: &Scene) -> f64 {
         }
         // Measured ≈ 150 B of BVH per disc, plus the 28-byte disc itself.
         Method::DiscEmbree => n * 180.0,
+        // A 32-byte record per disc, ~10 B of nodes, and the build's two boxes per disc.
+        Method::DiscBvh => n * 90.0,
         Method::DiscOctree => {
             let side = f64::from((scene.bounds.max - scene.bounds.min).max_element())
                 .max(f64::MIN_POSITIVE);

@@ -1,9 +1,10 @@
 //! DETP irradiance (paper §2): the irradiance at a point is the power of all segments that
 //! cross a disc of radius d centred at the point in its tangent plane, over πd².
 //!
-//! Four ways to find the same crossings — `raw` (every segment against every disc), the
-//! `sphere_cache` (§2.2, §4.1), disc indexing in an Embree BVH (`disc_index`, §2.3) and
-//! in the paper's octree (`octree`, §4.2) — all call the one kernel in
+//! Five ways to find the same crossings — `raw` (every segment against every disc), the
+//! `sphere_cache` (§2.2, §4.1), disc indexing (§2.3) in an Embree BVH or in detp's own
+//! (`disc_index`, `disc_bvh`) and in the paper's octree (`octree`, §4.2) — all call the
+//! one kernel in
 //! [`crate::geom::disc`], and every disc sums its crossing segments' power in f64 in
 //! increasing segment order whatever the method or thread count, so they agree bit for
 //! bit. Each disc's support is the whole disc (the paper's) or the disc clipped by the
@@ -18,6 +19,7 @@
 
 pub mod batches;
 pub mod clip;
+pub mod disc_bvh;
 pub mod disc_index;
 pub mod landing;
 pub mod memory;
@@ -46,16 +48,18 @@ pub enum Method {
     SphereCache,
     DiscEmbree,
     DiscOctree,
+    DiscBvh,
     PhotonMap,
     Landing,
 }
 
 impl Method {
-    pub const ALL: [Method; 6] = [
+    pub const ALL: [Method; 7] = [
         Method::Raw,
         Method::SphereCache,
         Method::DiscEmbree,
         Method::DiscOctree,
+        Method::DiscBvh,
         Method::PhotonMap,
         Method::Landing,
     ];
@@ -66,6 +70,7 @@ impl Method {
             Method::SphereCache => "sphere-cache",
             Method::DiscEmbree => "disc-embree",
             Method::DiscOctree => "disc-octree",
+            Method::DiscBvh => "disc-bvh",
             Method::PhotonMap => "photon-map",
             Method::Landing => "landing",
         }
@@ -183,6 +188,10 @@ pub enum IndexReport {
         references: usize,
         bytes: usize,
     },
+    DiscBvh {
+        discs: usize,
+        bytes: usize,
+    },
 }
 
 /// Runs a DETP method on stored rays. `record_pairs` keeps every (segment, disc) crossing
@@ -217,6 +226,7 @@ enum MethodIndex<'a> {
     Raw(&'a [Disc]),
     SphereCache(&'a [Disc], sphere_cache::SphereCacheSettings),
     DiscEmbree(disc_index::DiscIndex),
+    DiscBvh(disc_index::DiscIndex),
     DiscOctree(&'a [Disc], octree::Octree),
 }
 
@@ -243,6 +253,7 @@ impl<'a> BuiltMethod<'a> {
             Method::DiscOctree => {
                 MethodIndex::DiscOctree(discs, octree::Octree::build(discs, settings.octree_depth))
             }
+            Method::DiscBvh => MethodIndex::DiscBvh(disc_index::DiscIndex::native(discs, support)?),
             Method::PhotonMap | Method::Landing => {
                 return Err(EmbreeError::Input(format!(
                     "{method} is not a DETP method; use landing::LandingTree"
@@ -268,6 +279,13 @@ impl<'a> BuiltMethod<'a> {
                 disc_index::estimate(rays, index, record_pairs),
                 IndexReport::DiscEmbree {
                     discs: index.disc_count(),
+                },
+            ),
+            MethodIndex::DiscBvh(index) => (
+                disc_index::estimate(rays, index, record_pairs),
+                IndexReport::DiscBvh {
+                    discs: index.disc_count(),
+                    bytes: index.native_bytes().unwrap_or(0),
                 },
             ),
             MethodIndex::DiscOctree(discs, tree) => {

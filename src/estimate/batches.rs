@@ -113,8 +113,12 @@ fn streamed_batches(
     run: &mut BatchRun,
     advance: &(dyn Fn(u64) + Sync),
 ) -> Result<(), EstimateError> {
-    let index = disc_index::DiscIndex::new(bvh.device(), &plan.discs, &plan.support)
-        .map_err(|e| EstimateError::Internal(e.to_string()))?;
+    let index = if plan.method == Method::DiscBvh {
+        disc_index::DiscIndex::native(&plan.discs, &plan.support)
+    } else {
+        disc_index::DiscIndex::new(bvh.device(), &plan.discs, &plan.support)
+    }
+    .map_err(|e| EstimateError::Internal(e.to_string()))?;
     plan.phases.lap("index_build_seconds");
     for &b in mine {
         let (c, t) = disc_index::estimate_streaming(

@@ -342,6 +342,9 @@ pub(super) fn index_json(report: Option<IndexReport>) -> serde_json::Value {
             "sphere_tests": s.sphere_tests, "peak_chain_segments": s.peak_chain_segments})
         }
         Some(IndexReport::DiscEmbree { discs }) => json!({"discs": discs}),
+        Some(IndexReport::DiscBvh { discs, bytes }) => {
+            json!({"discs": discs, "memory_bytes": bytes})
+        }
         Some(IndexReport::DiscOctree {
             depth,
             nodes,

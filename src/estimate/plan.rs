@@ -273,7 +273,7 @@ fn choose_method(
             auto_choice.method
         }
     };
-    let stream = method == Method::DiscEmbree && options.rays.is_none();
+    let stream = matches!(method, Method::DiscEmbree | Method::DiscBvh) && options.rays.is_none();
     (method, stream)
 }
 
@@ -316,7 +316,7 @@ fn check_plan_memory(
             &format!("storing the rays of {} photons", options.photons),
             ray_bytes,
             options.memory_limit,
-            "lower --photons, or use --method disc-embree, which streams rays instead of storing them",
+            "lower --photons, or use --method disc-bvh or disc-embree, which stream rays instead of storing them",
         )?;
     }
     let index_advice = match method {
