@@ -292,7 +292,24 @@ impl DiscSupport {
             return Some(0);
         }
         let (_, _, p, r2) = meeting(origin, direction, disc);
-        self.ring_at(index, disc, p, r2, self.inner_squared(index))
+        self.ring_at(index, disc, p, r2, self.inner_squared(index), 0)
+    }
+
+    /// Disc `index`'s sectors that nothing cuts within `radius` (its disc's): bit k set when
+    /// sector k's free radius is at least the radius, so that a crossing there — which the
+    /// kernel found within the radius — counts without the sector's row. 0 for whole discs
+    /// and for more than 64 sectors.
+    pub fn uncut_sectors(&self, index: usize, radius: f32) -> u64 {
+        let k = self.sectors as usize;
+        if k == 0 || k > 64 {
+            return 0;
+        }
+        let outer = radius * radius;
+        self.free_squared[index * k..(index + 1) * k]
+            .iter()
+            .enumerate()
+            .filter(|&(_, &free)| free >= outer)
+            .fold(0, |mask, (sector, _)| mask | 1 << sector)
     }
 
     /// Disc `index`'s smallest squared free radius (0 for whole discs: unused there).
@@ -302,8 +319,9 @@ impl DiscSupport {
     }
 
     /// [`DiscSupport::ring`] from the crossing point `p` (relative to the centre, from
-    /// [`crate::geom::disc::crossing`]), its squared distance `r2` and the disc's
-    /// [`DiscSupport::inner_squared`] `inner`, for a caller that holds them already.
+    /// [`crate::geom::disc::crossing`]), its squared distance `r2`, the disc's
+    /// [`DiscSupport::inner_squared`] `inner` and [`DiscSupport::uncut_sectors`] `uncut`
+    /// (or 0), for a caller that holds them already.
     #[inline]
     pub fn ring_at(
         &self,
@@ -312,6 +330,7 @@ impl DiscSupport {
         p: [f32; 3],
         r2: f32,
         inner: f32,
+        uncut: u64,
     ) -> Option<usize> {
         // Scaling by 4ˡ is exact in f32, so every method sees the same ring.
         let outer = disc.radius * disc.radius;
@@ -327,6 +346,10 @@ impl DiscSupport {
         let p = Vec3::from_array(p);
         let k = self.sectors as usize;
         let sector = sector_of(p.dot(t), p.dot(b), k);
+        // The kernel found r2 ≤ d², which decides an uncut sector without loading its row.
+        if uncut >> sector & 1 == 1 {
+            return Some(ring);
+        }
         (r2 <= self.free_squared[index * k + sector]).then_some(ring)
     }
 }
@@ -900,6 +923,30 @@ mod tests {
             for angle in [0.2f32, 1.0, 2.5] {
                 let p = towards(angle);
                 assert!(support.admits(0, &disc, p + Vec3::Y, -Vec3::Y), "{angle}");
+            }
+            // The uncut sectors are the free half, and deciding by them gives the row's
+            // answer at every angle and distance the kernel admits.
+            let uncut = support.uncut_sectors(0, disc.radius);
+            assert_eq!(
+                uncut,
+                ((1u64 << k) - 1) & !((1u64 << (k / 2)) - 1),
+                "{sectors}"
+            );
+            for step in 0..720 {
+                let angle = -PI + step as f32 * (2.0 * PI / 720.0);
+                for distance in [0.3f32, 0.5, 0.7, 1.0] {
+                    let p = distance * (angle.cos() * frame.0 + angle.sin() * frame.1);
+                    let r2 = p.length_squared();
+                    if r2 > disc.radius * disc.radius {
+                        continue; // the kernel would not have let it through
+                    }
+                    let by_row = support.ring_at(0, &disc, p.to_array(), r2, 0.25, 0);
+                    let by_mask = support.ring_at(0, &disc, p.to_array(), r2, 0.25, uncut);
+                    assert_eq!(
+                        by_mask, by_row,
+                        "{sectors} sectors, {angle} rad, {distance}"
+                    );
+                }
             }
         }
     }

@@ -33,6 +33,10 @@ pub struct DiscIndex {
     support: DiscSupport,
     /// `order[i]`: the caller's index of Z-order disc i.
     order: Vec<u32>,
+    /// Per Z-order disc, its sectors nothing cuts ([`DiscSupport::uncut_sectors`]): most
+    /// crossings beyond the smallest free radius fall in one, and a disc's mask shares a
+    /// cache line with its neighbours' where its sector row would be a line of its own.
+    uncut: Vec<u64>,
 }
 
 /// Which BVH holds the discs.
@@ -82,10 +86,16 @@ impl DiscIndex {
         let inner: Vec<f32> = (0..sorted.len())
             .map(|d| support.inner_squared(d))
             .collect();
+        let uncut = sorted
+            .iter()
+            .enumerate()
+            .map(|(d, disc)| support.uncut_sectors(d, disc.radius))
+            .collect();
         Ok(DiscIndex {
             bvh: bvh(&sorted, &inner)?,
             support,
             order,
+            uncut,
         })
     }
 
@@ -142,8 +152,16 @@ impl DiscIndex {
 /// The ring a crossing falls in, or None outside its disc's support: [`DiscSupport::ring`]
 /// from what the callback already computed and loaded.
 #[inline]
-fn admitted(support: &DiscSupport, c: &Crossing) -> Option<usize> {
-    support.ring_at(c.index as usize, c.disc, c.point, c.distance_squared, c.tag)
+fn admitted(index: &DiscIndex, c: &Crossing) -> Option<usize> {
+    let d = c.index as usize;
+    index.support.ring_at(
+        d,
+        c.disc,
+        c.point,
+        c.distance_squared,
+        c.tag,
+        index.uncut[d],
+    )
 }
 
 /// Work items handled in parallel before their lists are applied: a few per thread, which
@@ -171,7 +189,7 @@ pub fn estimate(rays: &RaySet, index: &DiscIndex, record_pairs: bool) -> Crossin
                     let direction = Vec3::new(rays.dir_x[s], rays.dir_y[s], rays.dir_z[s]);
                     tests +=
                         u64::from(index.crossings(origin, direction, rays.t_end[s], &mut |c| {
-                            if let Some(ring) = admitted(support, &c) {
+                            if let Some(ring) = admitted(index, &c) {
                                 list.push((slot(c.index, ring, levels), s as u32))
                             }
                         }));
@@ -227,7 +245,7 @@ pub fn estimate_streaming(
                                 seg.direction,
                                 seg.t_end,
                                 &mut |c| {
-                                    if let Some(ring) = admitted(support, &c) {
+                                    if let Some(ring) = admitted(index, &c) {
                                         list.push((slot(c.index, ring, levels), seg.power))
                                     }
                                 },
