@@ -3,12 +3,12 @@
 //! other backend) and the paper's octree.
 //!
 //! The discs come in Z-order (the caller's, [`super::disc_index::DiscIndex`]) and stay in
-//! it: leaves are runs of at most [`LEAF_DISCS`] consecutive discs, stored as 32-byte
-//! records (the disc and its tag) so that a leaf is a few contiguous cache lines, and
-//! inner nodes split their run where the surface-area heuristic says, two levels at a
-//! time so that each node holds four children's boxes side by side for one four-lane slab
-//! test. Every disc sits in exactly one leaf, so a segment meets it at most once, and every
-//! candidate is tested with the shared kernel ([`crate::geom::disc::crossing`]).
+//! it: leaves are runs of at most [`LEAF_DISCS`] consecutive discs with their tags, stored
+//! lane by lane so that a leaf is four contiguous cache lines and the shared kernel
+//! ([`crate::geom::disc::crosses_soa`]) runs over its lanes at once, and inner nodes split
+//! their run where the surface-area heuristic says, two levels at a time so that each node
+//! holds four children's boxes side by side for one four-lane slab test. Every disc sits in
+//! exactly one leaf, so a segment meets it at most once.
 //!
 //! Traversal never misses a disc the kernel would say the segment crosses: boxes are padded
 //! as Embree's are (2⁻¹⁶ of the disc's size and position), the segment's far end as well,
@@ -127,7 +127,6 @@ pub struct DiscBvh {
     leaves: Vec<Leaf>,
     /// Index of each leaf's first disc.
     leaf_first: Vec<u32>,
-    discs: usize,
     depth: usize,
 }
 
@@ -141,7 +140,6 @@ impl DiscBvh {
             nodes: Vec::new(),
             leaves: Vec::new(),
             leaf_first: Vec::new(),
-            discs: discs.len(),
             depth: 0,
         };
         if !boxes.is_empty() {
@@ -209,24 +207,10 @@ impl DiscBvh {
         self.leaf_first.push(first as u32);
     }
 
-    /// Discs indexed.
-    pub fn len(&self) -> usize {
-        self.discs
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.discs == 0
-    }
-
     /// Bytes of nodes and leaves.
     pub fn memory_bytes(&self) -> usize {
         self.nodes.len() * std::mem::size_of::<Node>()
             + self.leaves.len() * (std::mem::size_of::<Leaf>() + 4)
-    }
-
-    /// Inner nodes.
-    pub fn node_count(&self) -> usize {
-        self.nodes.len()
     }
 
     /// Calls `visit` with every disc the segment crosses (by the shared kernel), in the
