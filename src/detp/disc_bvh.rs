@@ -38,7 +38,7 @@ const SPLIT_FLOOR: usize = 8;
 const MAX_DEPTH: usize = 84;
 /// Traversal stack: a node level pushes at most three siblings beside the one it descends.
 const STACK: usize = 3 * MAX_DEPTH + 1;
-/// Marks a child that is a leaf (the rest is its first disc).
+/// Marks a child that is a leaf (the rest is its index among the leaves).
 const LEAF_BIT: u32 = 1 << 31;
 /// An unused child slot.
 const NO_CHILD: u32 = u32::MAX;
@@ -49,7 +49,7 @@ const NO_CHILD: u32 = u32::MAX;
 struct Node {
     lo: [[f32; 4]; 3],
     hi: [[f32; 4]; 3],
-    /// An inner node's index, `LEAF_BIT | first disc` for a leaf, or [`NO_CHILD`].
+    /// An inner node's index, `LEAF_BIT | leaf index` for a leaf, or [`NO_CHILD`].
     child: [u32; 4],
     /// A leaf's disc count.
     count: [u32; 4],

@@ -59,6 +59,9 @@ impl DiscIndex {
 
     /// detp's own BVH over `discs` with their supports `support` (in the same order).
     pub fn native(discs: &[Disc], support: &DiscSupport) -> Result<DiscIndex, EmbreeError> {
+        if discs.len() >= 1 << 31 {
+            return Err(EmbreeError::Input("2^31 discs or more".into()));
+        }
         if discs
             .iter()
             .any(|d| !(d.centre.is_finite() && d.normal.is_finite() && d.radius.is_finite()))
