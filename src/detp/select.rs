@@ -10,9 +10,9 @@ use super::Method;
 
 /// Segments of the innermost sphere that keep its arrays (32 B a segment) in a 1 MiB cache.
 const CACHE_SEGMENTS: f64 = (1 << 20) as f64 / 32.0;
-/// Below this r the sphere cache is kept: it beat Embree's disc BVH below r = 0.1, lost
-/// to detp's own at r = 0.05 (1.5× its wall time at 2 threads, Cornell box, 10⁵ points),
-/// and was not measured against it further down.
+/// Below this r the sphere cache is kept: it beat Embree's disc BVH below r = 0.1, and lost
+/// to detp's own at r = 0.05 and 0.03 (1.5× and 1.2× its wall time at 2 threads, Cornell
+/// box, 10⁵ points), the gap closing as r falls; below 0.03 it was not measured.
 const SPHERE_CACHE_BELOW_R: f32 = 0.03;
 /// Below this r detp's own disc BVH took less thread time than Embree's in every
 /// measured configuration (they tie at r ≈ 0.23 on the Cornell box).
