@@ -5,7 +5,7 @@
 //! The discs come in Z-order (the caller's, [`super::disc_index::DiscIndex`]) and stay in
 //! it: leaves are runs of at most [`LEAF_DISCS`] consecutive discs with their tags, stored
 //! lane by lane so that a leaf is four contiguous cache lines and the shared kernel
-//! ([`crate::geom::disc::crosses_soa`]) runs over its lanes at once, and inner nodes split
+//! ([`crate::geom::disc::crosses`]) runs over its lanes at once, and inner nodes split
 //! their run where the surface-area heuristic says, two levels at a time so that each node
 //! holds four children's boxes side by side for one four-lane slab test. Every disc sits in
 //! exactly one leaf, so a segment meets it at most once.
@@ -19,7 +19,7 @@
 //! supports, sums or rays.
 
 use crate::embree::Crossing;
-use crate::geom::disc::{crosses_soa, crossing, Disc};
+use crate::geom::disc::{crosses, crossing, Disc};
 use glam::Vec3;
 
 /// Most discs in a leaf.
@@ -290,16 +290,7 @@ impl DiscBvh {
         let leaf = &self.leaves[leaf_index];
         let mut crossed = [false; LEAF_DISCS];
         for (lane, crossed) in crossed.iter_mut().enumerate() {
-            *crossed = crosses_soa(
-                origin.x,
-                origin.y,
-                origin.z,
-                direction.x,
-                direction.y,
-                direction.z,
-                t_end,
-                &leaf.disc(lane),
-            );
+            *crossed = crosses(origin, direction, t_end, &leaf.disc(lane));
         }
         if !crossed.iter().any(|&c| c) {
             return;
@@ -352,7 +343,6 @@ fn split(boxes: &[Bounds], first: usize, end: usize) -> Vec<(usize, usize)> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geom::disc::crosses;
     use crate::photon::PhotonRng;
 
     /// Random discs and segments, many grazing or axis-parallel, far from the origin too.
