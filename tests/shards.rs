@@ -551,7 +551,7 @@ fn a_merge_reads_the_parts_block_by_block_within_max_memory() {
 
 #[test]
 fn clip_shares_in_any_order_put_together_the_supports_of_clipping_every_disc() {
-    use detp::detp::clip::{ClipShare, DiscSupport, Probes};
+    use detp::detp::clip::{ClipShare, DiscSupport, Proofs};
     // The room: walls, shelves and cabinets cut many sectors, and some points are sealed.
     let (scene, bvh) = common::generated("room");
     let points = detp::detp::points::samples(&scene, 301, 5);
@@ -564,7 +564,7 @@ fn clip_shares_in_any_order_put_together_the_supports_of_clipping_every_disc() {
             &bvh,
             32,
             (i, 3),
-            Probes::ProvenSkipped,
+            Proofs::ProvenRaysSkipped,
             &|_| {},
         )
     };
@@ -601,7 +601,7 @@ fn clip_shares_in_any_order_put_together_the_supports_of_clipping_every_disc() {
         &bvh,
         32,
         (2, 3),
-        Probes::ProvenSkipped,
+        Proofs::ProvenRaysSkipped,
         &|_| {},
     );
     let foreign = DiscSupport::from_shares(&discs, &[share(0), share(1), other]).unwrap_err();

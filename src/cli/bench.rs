@@ -7,7 +7,7 @@ use super::commands::{build_bvh, load_scene};
 use super::Failure;
 use super::{LightFlags, LoadFlags};
 use detp::detp::clip::DEFAULT_SECTORS;
-use detp::detp::clip::{ClipShare, DiscSupport, Probes};
+use detp::detp::clip::{ClipShare, DiscSupport, Proofs};
 use detp::detp::points::{self, Points, Radius};
 use detp::detp::scan::{scan, SegmentSlices};
 use detp::detp::{BuiltMethod, IndexReport, Method, MethodSettings};
@@ -712,13 +712,13 @@ fn support_and_direct_costs(scene: &Scene, bvh: &TriangleScene, pts: &Points, re
         let mut times = [Vec::new(), Vec::new()];
         let mut shares: [Option<ClipShare>; 2] = [None, None];
         for _ in 0..repeats.max(1) {
-            for (way, probes) in [Probes::Rays, Probes::ProvenSkipped]
+            for (way, proofs) in [Proofs::EveryRayCast, Proofs::ProvenRaysSkipped]
                 .into_iter()
                 .enumerate()
             {
                 let start = Instant::now();
                 let share =
-                    ClipShare::clipped(&discs, scene, bvh, sectors, (0, 1), probes, &|_| {});
+                    ClipShare::clipped(&discs, scene, bvh, sectors, (0, 1), proofs, &|_| {});
                 times[way].push(start.elapsed().as_secs_f64());
                 shares[way] = Some(share);
             }
@@ -731,12 +731,12 @@ fn support_and_direct_costs(scene: &Scene, bvh: &TriangleScene, pts: &Points, re
         };
         let [ray_times, proven_times] = times;
         row(
-            format!("clip, {sectors} sectors, every probe a ray"),
+            format!("clip, {sectors} sectors, every ray cast"),
             rays.rays_cast as f64,
             ray_times,
         );
         row(
-            format!("clip, {sectors} sectors, proven probes skipped ({same})"),
+            format!("clip, {sectors} sectors, proven rays skipped ({same})"),
             proven.rays_cast as f64,
             proven_times,
         );

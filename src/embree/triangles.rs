@@ -446,6 +446,52 @@ impl TriangleScene {
         raw.map(|raw| self.resolve(raw, origin, direction, t_near, t_far))
     }
 
+    /// Every triangle that has a point within `radius` of `centre`, perhaps with some that
+    /// have none (Embree's point query tests the boxes of its BVH, not the triangles), as
+    /// ids (module docs) into `out`, ascending and each once. False when they are not all
+    /// there — more than `most` were found (the query stops then), or one could not be
+    /// named (an instance this scene did not place) —, so that `out` proves nothing.
+    pub fn triangles_near(
+        &self,
+        centre: Vec3,
+        radius: f32,
+        most: usize,
+        out: &mut Vec<u32>,
+    ) -> bool {
+        out.clear();
+        let mut gathered = Gathered {
+            instances: &self.instances,
+            ids: out,
+            most,
+            complete: true,
+        };
+        let mut query = ffi::RTCPointQuery {
+            x: centre.x,
+            y: centre.y,
+            z: centre.z,
+            time: 0.0,
+            radius,
+        };
+        let mut context = version::point_query_context();
+        // SAFETY: `self.raw` is committed and alive while `self` is; `query`, `context`
+        // and `gathered` live on this frame for the call, which does not retain them, and
+        // `gather_callback` reads `userPtr` as the `Gathered` it is.
+        unsafe {
+            ffi::rtcPointQuery(
+                self.raw,
+                &mut query,
+                &mut context,
+                Some(gather_callback),
+                (&mut gathered as *mut Gathered).cast(),
+            );
+        }
+        let complete = gathered.complete;
+        // Spatial splits put a triangle in several leaves.
+        out.sort_unstable();
+        out.dedup();
+        complete
+    }
+
     /// Whether any triangle lies on `origin + t·direction` for t in (`t_near`, `t_far`):
     /// a shadow ray, cheaper than a closest hit since traversal stops at the first hit.
     #[inline]
@@ -465,6 +511,51 @@ impl TriangleScene {
     ) -> bool {
         // SAFETY: `self.raw` is committed and alive while `self` is.
         unsafe { version::occluded1(self.raw, origin, direction, t_near, t_far, tag) }
+    }
+}
+
+/// What [`TriangleScene::triangles_near`]'s callback fills.
+struct Gathered<'a> {
+    instances: &'a [Placement],
+    ids: &'a mut Vec<u32>,
+    most: usize,
+    complete: bool,
+}
+
+/// Embree's point-query callback: called once for each triangle in a BVH leaf the query
+/// reaches, it names the triangle in the scene's id space; once it has named too many, or
+/// met one it cannot name, it shrinks the query to nothing, which ends it soon.
+unsafe extern "C" fn gather_callback(args: *mut ffi::RTCPointQueryFunctionArguments) -> bool {
+    // SAFETY: Embree passes valid arguments for the duration of the callback: `query` is
+    // the query being run, which the callback may shrink; `context` is the query's context
+    // with its instance stack; `userPtr` is the `Gathered` that `triangles_near` passed,
+    // alive and borrowed by nobody else during the query.
+    unsafe {
+        let args = &*args;
+        let gathered = &mut *(args.userPtr as *mut Gathered);
+        if !gathered.complete {
+            return false;
+        }
+        let context = &*args.context;
+        let base = if context.instStackSize == 0 {
+            Some(0)
+        } else {
+            gathered
+                .instances
+                .get(context.instID[0].wrapping_sub(1) as usize)
+                .map(|p| p.base)
+        };
+        match base {
+            Some(base) if gathered.ids.len() < gathered.most => {
+                gathered.ids.push(base + args.primID);
+                false
+            }
+            _ => {
+                gathered.complete = false;
+                (*args.query).radius = 0.0;
+                true
+            }
+        }
     }
 }
 

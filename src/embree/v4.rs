@@ -166,3 +166,15 @@ pub unsafe fn occluded1(
     unsafe { ffi::rtcOccluded1(scene, &mut ray, &mut args) };
     ray.tfar == f32::NEG_INFINITY
 }
+
+/// A point query's context with an empty instance stack: `rtcInitPointQueryContext` is an
+/// inline C function that bindgen cannot translate, so it is written out here.
+pub fn point_query_context() -> ffi::RTCPointQueryContext {
+    ffi::RTCPointQueryContext {
+        world2inst: [[0.0; 16]; ffi::RTC_MAX_INSTANCE_LEVEL_COUNT as usize],
+        inst2world: [[0.0; 16]; ffi::RTC_MAX_INSTANCE_LEVEL_COUNT as usize],
+        instID: [ffi::RTC_INVALID_GEOMETRY_ID; ffi::RTC_MAX_INSTANCE_LEVEL_COUNT as usize],
+        instPrimID: [ffi::RTC_INVALID_GEOMETRY_ID; ffi::RTC_MAX_INSTANCE_LEVEL_COUNT as usize],
+        instStackSize: 0,
+    }
+}

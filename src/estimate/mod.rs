@@ -320,7 +320,7 @@ pub fn estimate(
 }
 
 /// [`estimate`], with the direct light at `points` already computed by
-/// [`direct_irradiance`] when `direct` is given (for `--direct shadow-rays` only): what
+/// [`direct::direct_irradiance`] when `direct` is given (for `--direct shadow-rays` only): what
 /// `detp compare` does to give every estimator the same direct light, computed once.
 pub fn estimate_with_direct(
     scene: &Scene,

@@ -14,7 +14,7 @@ use super::{
     MAX_BATCHES,
 };
 use crate::detp::batches;
-use crate::detp::clip::{ClipShare, DiscSupport, Probes};
+use crate::detp::clip::{ClipShare, DiscSupport, Proofs};
 use crate::detp::memory::{self, IndexPlan};
 use crate::detp::points::{Points, Radius};
 use crate::detp::{select, Method};
@@ -580,7 +580,7 @@ pub(super) fn clip_stage(
             bvh,
             options.clip_sectors,
             (shard.index, shard.count),
-            Probes::ProvenSkipped,
+            Proofs::ProvenRaysSkipped,
             &|n| progress(Progress::Advance(n)),
         );
         progress(Progress::End);

@@ -21,6 +21,11 @@
 //! area A = Σₖ free_k²·π/K instead of πd², so a locally uniform irradiance is still
 //! estimated without bias.
 //!
+//! Rays whose answer the triangles near the disc prove — a sector with nothing in reach, a
+//! probe over a triangle's inside or over nothing — are not cast (`proofs.rs`, the default
+//! [`Proofs::ProvenRaysSkipped`]): the same supports, bit for bit, for a fraction of the
+//! rays.
+//!
 //! A point whose every sector ray meets the back of a single-sided surface, or whose ray
 //! straight along its normal does, is inside closed geometry (the floor under a cabinet
 //! standing on it, a wall inside a box pushed into it): it is sealed, its area is 0 and it
@@ -35,10 +40,13 @@
 use crate::embree::TriangleScene;
 use crate::geom::disc::{meeting, Disc};
 use crate::geom::{offset_off_surface, orthonormal_basis};
-use crate::scene::{AlphaMode, Scene};
+use crate::scene::Scene;
 use glam::Vec3;
+use proofs::Neighbourhood;
 use rayon::prelude::*;
 use std::f32::consts::PI;
+
+mod proofs;
 
 /// Sectors per disc by default: 32 (docs/methods.md, "Discs clipped by the geometry", for the measurements).
 pub const DEFAULT_SECTORS: u32 = 32;
@@ -96,7 +104,7 @@ impl DiscSupport {
             bvh,
             sectors,
             (0, 1),
-            Probes::ProvenSkipped,
+            Proofs::ProvenRaysSkipped,
             progress,
         );
         DiscSupport::from_shares(discs, std::slice::from_ref(&share))
@@ -382,7 +390,7 @@ impl ClipShare {
         bvh: &TriangleScene,
         sectors: u32,
         shard: (u32, u32),
-        probes: Probes,
+        proofs: Proofs,
         progress: &(dyn Fn(u64) + Sync),
     ) -> ClipShare {
         let k = sectors.max(1) as usize;
@@ -391,10 +399,18 @@ impl ClipShare {
             .skip(shard.0 as usize)
             .step_by(shard.1.max(1) as usize)
             .collect();
+        // Each sector's middle direction as (cos, sin), the same f32 expressions for every
+        // disc, worked out once.
+        let middles: Vec<(f32, f32)> = (0..k)
+            .map(|s| {
+                let angle = -PI + (s as f32 + 0.5) * (2.0 * PI / k as f32);
+                (angle.cos(), angle.sin())
+            })
+            .collect();
         let per_disc: Vec<(Vec<f32>, u64)> = owned
             .par_iter()
             .map(|disc| {
-                let clipped = clip_disc(disc, scene, bvh, k, probes);
+                let clipped = clip_disc(disc, scene, bvh, &middles, proofs);
                 progress(1);
                 clipped
             })
@@ -410,49 +426,53 @@ impl ClipShare {
     }
 }
 
-/// The squared free radius of each of `k` sectors of `disc`, and the rays cast.
+/// The squared free radius of each sector of `disc`, whose middle directions are
+/// `middles` (cos, sin), and the rays cast.
 fn clip_disc(
     disc: &Disc,
     scene: &Scene,
     bvh: &TriangleScene,
-    k: usize,
-    probes: Probes,
+    middles: &[(f32, f32)],
+    proofs: Proofs,
 ) -> (Vec<f32>, u64) {
+    let k = middles.len();
     let frame = orthonormal_basis(disc.normal);
     let origin = offset_off_surface(disc.centre, disc.normal, scene.extent());
     let (sin_raise, cos_raise) = RAISE_DEGREES.to_radians().sin_cos();
     let mut free = Vec::with_capacity(k);
     let mut backs = 0;
-    let mut rays = 2 * k as u64;
-    let home = match probes {
-        Probes::Rays => None,
-        Probes::ProvenSkipped => home_triangle(scene, bvh, origin, disc, &mut rays),
+    // The covering ray along the normal is always cast.
+    let mut rays = 1;
+    let near = match proofs {
+        Proofs::EveryRayCast => None,
+        Proofs::ProvenRaysSkipped => Some(Neighbourhood::around(scene, bvh, disc, origin, frame)),
     };
-    for s in 0..k {
-        let angle = -PI + (s as f32 + 0.5) * (2.0 * PI / k as f32);
-        let along = (angle.cos() * frame.0 + angle.sin() * frame.1).normalize();
-        let mut reach = match bvh.intersect(origin, along, 0.0, disc.radius) {
-            Some(hit) => {
+    rays += near.as_ref().map_or(0, Neighbourhood::rays_cast);
+    let reached = near.as_ref().map(|near| near.sectors_reached(k));
+    for (s, &(cos, sin)) in middles.iter().enumerate() {
+        let along = (cos * frame.0 + sin * frame.1).normalize();
+        let mut reach = disc.radius;
+        if reached.as_ref().is_none_or(|reached| reached[s]) {
+            rays += 2;
+            if let Some(hit) = bvh.intersect(origin, along, 0.0, disc.radius) {
                 let material = scene.material_of(hit.triangle);
                 let front = scene.triangle_area_normal(hit.triangle).1;
                 if !material.double_sided && front.dot(along) > 0.0 {
                     backs += 1;
                 }
-                hit.t.min(disc.radius)
+                reach = hit.t.min(disc.radius);
             }
-            None => disc.radius,
-        };
-        let raised = (cos_raise * along + sin_raise * disc.normal).normalize();
-        // Short of the reach: a wall that stopped the sector ray stands at exactly its
-        // end, where the kernels' last bit would decide.
-        let raised_end = reach / cos_raise * RAISED_END_SHARE;
-        if let Some(hit) = bvh.intersect(origin, raised, 0.0, raised_end) {
-            reach = reach.min(hit.t * cos_raise);
+            let raised = (cos_raise * along + sin_raise * disc.normal).normalize();
+            // Short of the reach: a wall that stopped the sector ray stands at exactly its
+            // end, where the kernels' last bit would decide.
+            let raised_end = reach / cos_raise * RAISED_END_SHARE;
+            if let Some(hit) = bvh.intersect(origin, raised, 0.0, raised_end) {
+                reach = reach.min(hit.t * cos_raise);
+            }
         }
-        reach = surface_extent(bvh, origin, disc, along, reach, home.as_ref(), &mut rays);
+        reach = surface_extent(bvh, origin, disc, along, reach, near.as_ref(), &mut rays);
         free.push(reach * reach);
     }
-    rays += 1;
     if backs == k || covered_from_behind(scene, bvh, origin, disc.normal) {
         free.fill(0.0);
     }
@@ -553,7 +573,7 @@ fn covered_from_behind(scene: &Scene, bvh: &TriangleScene, origin: Vec3, normal:
         })
 }
 
-/// Probes of the surface under a sector, at equal steps out to its reach.
+/// Proofs of the surface under a sector, at equal steps out to its reach.
 const SURFACE_PROBES: u32 = 4;
 /// Bisections between the last probe that found the surface and the first that did not.
 const SURFACE_BISECTIONS: u32 = 3;
@@ -564,34 +584,37 @@ const RAISED_END_SHARE: f32 = 1.0 - 1.0 / 1024.0;
 const LAST_PROBE_SHARE: f32 = 1.0 - 1.0 / 256.0;
 /// How far below the tangent plane, per unit of distance along it, the surface may fall
 /// away and still count as under the disc (a slope of 14°: curved surfaces stay whole).
-const SURFACE_DROP: f32 = 0.25;
+pub(super) const SURFACE_DROP: f32 = 0.25;
 
 /// How far along `along`, up to `reach`, the disc's own surface lies under the sector:
 /// rays straight down (−n) from the lifted plane look for it; where none finds it within
 /// the lift plus [`SURFACE_DROP`] of the distance, the surface has ended — a convex edge,
 /// a hole — and the plane beyond it is air, whose light is not this surface's. Counts the
 /// rays cast into `rays`.
-/// With a `home` triangle, a probe whose ray provably meets it is answered without
-/// casting it ([`surely_meets`]): the same answer, one ray fewer.
+/// With the disc's `near` triangles, a probe whose answer they prove is answered without
+/// casting it (`proofs.rs`): the same answer, one ray fewer.
 fn surface_extent(
     bvh: &TriangleScene,
     origin: Vec3,
     disc: &Disc,
     along: Vec3,
     reach: f32,
-    home: Option<&[Vec3; 3]>,
+    near: Option<&Neighbourhood>,
     rays: &mut u64,
 ) -> f32 {
     let lift = (origin - disc.centre).length();
     let found = |at: f32, rays: &mut u64| {
         let (start, length) = (origin + along * at, 2.0 * lift + SURFACE_DROP * at);
-        if home.is_some_and(|corners| surely_meets(corners, start, -disc.normal, length)) {
-            return true;
+        if let Some(proven) = near.and_then(|near| near.probe(start, length)) {
+            return proven;
         }
         *rays += 1;
         bvh.occluded(start, -disc.normal, 0.0, length)
     };
     let step = reach / SURFACE_PROBES as f32;
+    if near.is_some_and(|near| near.surface_under(along, step, reach * LAST_PROBE_SHARE, lift)) {
+        return reach;
+    }
     for probe in 1..=SURFACE_PROBES {
         // The last probe stops short of the reach: where the sector ray met a wall standing
         // on the surface, a ray down at exactly that distance grazes the wall's foot, the
@@ -617,76 +640,17 @@ fn surface_extent(
     reach
 }
 
-/// How the surface probes under each sector are answered; both give the same supports.
+/// How the clipping rays are answered; both give the same supports.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Probes {
-    /// Every probe is a ray.
-    Rays,
-    /// A probe whose ray provably meets the opaque triangle under the disc's centre is
-    /// answered without casting it (the default): on a surface of large triangles most
-    /// probes are, and they are two thirds of a free disc's rays.
-    ProvenSkipped,
-}
-
-/// The opaque triangle straight under the lifted point `origin` (within twice the lift):
-/// the one the probes of [`Probes::ProvenSkipped`] are proven against. One ray.
-fn home_triangle(
-    scene: &Scene,
-    bvh: &TriangleScene,
-    origin: Vec3,
-    disc: &Disc,
-    rays: &mut u64,
-) -> Option<[Vec3; 3]> {
-    *rays += 1;
-    let lift = (origin - disc.centre).length();
-    let hit = bvh.intersect(origin, -disc.normal, 0.0, 2.0 * lift)?;
-    (scene.material_of(hit.triangle).alpha_mode == AlphaMode::Opaque)
-        .then(|| scene.triangle_vertices(hit.triangle))
-}
-
-/// Relative margins of [`surely_meets`]: a hundred times the rounding of Embree's f32
-/// triangle test (about 10⁻⁷ of the coordinates it subtracts), so that no kernel can
-/// answer otherwise.
-const PROOF_EDGE_MARGIN: f64 = 1e-5;
-const PROOF_DISTANCE_MARGIN: f64 = 1e-6;
-
-/// Whether the ray `start + t·direction`, 0 ≤ t ≤ `length`, meets the triangle `corners`
-/// so clearly that every Embree kernel finds a hit: in f64, its foot lies inside the
-/// triangle by [`PROOF_EDGE_MARGIN`] of the triangle's size, the lift and the coordinates'
-/// magnitude from every edge, at a distance within the range by [`PROOF_DISTANCE_MARGIN`] of
-/// the same, and the ray meets the plane at no grazing angle. False proves nothing.
-fn surely_meets(corners: &[Vec3; 3], start: Vec3, direction: Vec3, length: f32) -> bool {
-    let [v0, v1, v2] = corners.map(|c| c.as_dvec3());
-    let (o, d) = (start.as_dvec3(), direction.as_dvec3());
-    let (e1, e2) = (v1 - v0, v2 - v0);
-    let normal = e1.cross(e2);
-    let twice_area = normal.length();
-    let p = d.cross(e2);
-    let det = e1.dot(p);
-    // At least 60° from grazing: the barycentrics are then well conditioned.
-    let grazing = det.abs() < 0.5 * twice_area * d.length();
-    if grazing || !det.is_finite() || twice_area == 0.0 {
-        return false;
-    }
-    let s = o - v0;
-    let q = s.cross(e1);
-    let (u, v) = (s.dot(p) / det, d.dot(q) / det);
-    let t = e2.dot(q) / det;
-    let edges = [v2 - v1, v2 - v0, v1 - v0];
-    let longest = edges.iter().map(|e| e.length()).fold(0.0, f64::max);
-    let magnitude = [v0, v1, v2, o]
-        .iter()
-        .map(|c| c.abs().max_element())
-        .fold(0.0, f64::max);
-    let scale = longest + f64::from(length) + magnitude;
-    // Barycentric w of each corner times the height over its opposite edge is the foot's
-    // distance from that edge.
-    let inside = [1.0 - u - v, u, v]
-        .iter()
-        .zip(&edges)
-        .all(|(&w, e)| w * twice_area / e.length() >= PROOF_EDGE_MARGIN * scale);
-    let margin = PROOF_DISTANCE_MARGIN * scale;
-    inside && t >= margin && t <= f64::from(length) - margin
+pub enum Proofs {
+    /// Every ray is cast.
+    EveryRayCast,
+    /// A ray whose answer the triangles near the disc prove is answered without casting
+    /// it (the default, `proofs.rs`): a sector whose rays can meet no triangle is free to
+    /// d, a probe over a triangle's inside finds the surface, a probe over nothing finds
+    /// none. A disc with nothing near it but its own surface casts one ray and one point
+    /// query.
+    ProvenRaysSkipped,
 }
 
 /// πd² in f64.
