@@ -445,3 +445,46 @@ fn reference_writes_irradiance_with_standard_errors() {
     ]);
     assert_eq!(bad.status.code(), Some(2), "a point source is required");
 }
+
+/// `detp bench irradiance --rings 1,6`: one row per ring count, and binning each crossing
+/// into nested radii changes neither which crossings there are nor the kernel's tests.
+#[test]
+fn bench_rings_bin_the_same_crossings() {
+    let out = detp(&[
+        "bench",
+        "irradiance",
+        "--scene",
+        cornell().to_str().unwrap(),
+        "--samples",
+        "3000",
+        "--photons",
+        "2e4",
+        "--radius",
+        "2%",
+        "--every",
+        "1",
+        "--methods",
+        "disc-bvh,sphere-cache",
+        "--repeats",
+        "1",
+        "--clipped",
+        "--rings",
+        "1,6",
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    // | rings | threads | segments | points | r | d | method | time | build | MB | tests | crossings/segment | …
+    let rows: Vec<Vec<String>> = text(&out.stdout)
+        .lines()
+        .filter(|l| l.starts_with("| 1 |") || l.starts_with("| 6 |"))
+        .map(|l| l.split('|').map(|c| c.trim().to_string()).collect())
+        .collect();
+    assert_eq!(rows.len(), 8, "2 methods × 2 ring counts × 2 thread counts");
+    for pair in rows.chunks(2) {
+        assert_eq!((pair[0][1].as_str(), pair[1][1].as_str()), ("1", "6"));
+        assert_eq!(pair[0][7], pair[1][7], "the same method");
+        assert_eq!(pair[0][11], pair[1][11], "the same tests");
+        assert_eq!(pair[0][12], pair[1][12], "the same crossings");
+    }
+    let crossings: Vec<&str> = rows.iter().map(|r| r[12].as_str()).collect();
+    assert!(crossings.iter().all(|c| *c == crossings[0] && *c != "0.00"));
+}

@@ -13,7 +13,6 @@ use detp::detp::scan::{scan, SegmentSlices};
 use detp::detp::{BuiltMethod, IndexReport, Method, MethodSettings};
 use detp::embree::{Device, EmbreeError, Hit, TriangleScene};
 use detp::estimate::direct::{direct_irradiance, DirectSamples};
-use detp::estimate::AUTO_LEVELS;
 use detp::generate::tree;
 use detp::geom::Disc;
 use detp::photon::{
@@ -429,12 +428,15 @@ pub struct IrradianceBench {
     pub parts_only: bool,
     /// Points sampled uniformly over the surface area instead of the vertices.
     pub samples: Option<usize>,
-    /// Discs clipped in [`DEFAULT_SECTORS`] sectors with [`AUTO_LEVELS`] rings, as
-    /// `detp irradiance` counts them, instead of the paper's whole discs.
+    /// Discs clipped in [`DEFAULT_SECTORS`] sectors, as `detp irradiance` counts them,
+    /// instead of the paper's whole discs.
     pub clipped: bool,
+    /// Nested radii counted, one row each (`detp irradiance` counts `AUTO_LEVELS`).
+    pub rings: Vec<usize>,
 }
 
 struct Row {
+    rings: usize,
     threads: usize,
     segments: usize,
     points: usize,
@@ -532,14 +534,14 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
         all.len(),
         if b.samples.is_some() { "sampled points" } else { "vertices" },
         if b.clipped {
-            format!("clipped ({DEFAULT_SECTORS} sectors, {AUTO_LEVELS} rings)")
+            format!("clipped ({DEFAULT_SECTORS} sectors)")
         } else {
             "whole".into()
         },
         b.repeats
     );
     let mut rows = Vec::new();
-    let mut stopped: std::collections::HashSet<(usize, Method, usize)> = Default::default();
+    let mut stopped: std::collections::HashSet<(usize, Method, usize, usize)> = Default::default();
     let mut photon_sets = Vec::new();
     for &photons in &b.photons {
         let (rays, _) = trace_photons(
@@ -566,8 +568,8 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
         inner / 1e9
     );
     println!();
-    println!("| threads | segments | points | r = Δx/d | d (m) | method | time (s) | build (s) | index (MB) | tests | crossings/segment | M segments/s/thread | G tests/s/core | query thread time (s) | ns thread time/crossing |");
-    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+    println!("| rings | threads | segments | points | r = Δx/d | d (m) | method | time (s) | build (s) | index (MB) | tests | crossings/segment | M segments/s/thread | G tests/s/core | query thread time (s) | ns thread time/crossing |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     for threads in [1usize, 2] {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -586,14 +588,18 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
                     let discs = pts.discs(d);
                     // The paper's whole discs: the methods' own cost, compared as in §3; or
                     // the supports `detp irradiance` counts in.
-                    let support = if b.clipped {
+                    let sectors = if b.clipped {
                         DiscSupport::clipped(&discs, &scene, &bvh, DEFAULT_SECTORS, &|_| {})
-                            .with_levels(&discs, AUTO_LEVELS)
                     } else {
                         DiscSupport::whole(&discs)
                     };
-                    for &method in &b.methods {
-                        let series = (threads, method, pts.len());
+                    for (&method, &rings) in b
+                        .methods
+                        .iter()
+                        .flat_map(|m| b.rings.iter().map(move |r| (m, r)))
+                    {
+                        let support = sectors.clone().with_levels(&discs, rings);
+                        let series = (threads, method, pts.len(), rings);
                         if stopped.contains(&series) {
                             continue;
                         }
@@ -636,6 +642,7 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
                         }
                         let (crossings, build, bytes) = last.expect("ran at least once");
                         let row = Row {
+                            rings,
                             threads,
                             segments: rays.len(),
                             points: discs.len(),
@@ -657,7 +664,8 @@ pub fn irradiance(b: &IrradianceBench) -> Result<(), Failure> {
                             stopped.insert(series);
                         }
                         println!(
-                            "| {} | {} | {} | {:.2} | {:.4} | {} | {:.3} | {:.3} | {:.1} | {:.3e} | {:.2} | {:.3} | {:.3} | {:.3} | {:.1} |",
+                            "| {} | {} | {} | {} | {:.2} | {:.4} | {} | {:.3} | {:.3} | {:.1} | {:.3e} | {:.2} | {:.3} | {:.3} | {:.3} | {:.1} |",
+                            row.rings,
                             row.threads,
                             row.segments,
                             row.points,
@@ -766,7 +774,9 @@ fn support_and_direct_costs(scene: &Scene, bvh: &TriangleScene, pts: &Points, re
 fn print_zones(rows: &[Row]) {
     let mut groups: std::collections::BTreeMap<(usize, usize, usize, u32), Vec<&Row>> =
         Default::default();
-    for row in rows {
+    // The zones compare methods at the first ring count asked for.
+    let rings = rows.first().map_or(1, |r| r.rings);
+    for row in rows.iter().filter(|r| r.rings == rings) {
         groups
             .entry((row.threads, row.segments, row.points, row.d.to_bits()))
             .or_default()

@@ -313,6 +313,12 @@ enum BenchCommand {
         /// sectors, 6 nested rings) instead of the paper's whole discs.
         #[arg(long)]
         clipped: bool,
+        /// Nested radii d, d/2, … each crossing is binned into (comma-separated counts,
+        /// 1 to 8; default 6 with --clipped, as `detp irradiance` counts, else 1): each
+        /// count is a row, so `--rings 1,6` measures what the per-point radius adds to the
+        /// counting — the binning and its levels' sums — against one radius, in one run.
+        #[arg(long, value_delimiter = ',', value_parser = clap::value_parser!(u32).range(1..=8))]
+        rings: Vec<u32>,
         #[command(flatten)]
         light: LightFlags,
     },
@@ -1212,6 +1218,7 @@ fn execute_sharded(
             parts_only,
             samples,
             clipped,
+            rings,
             light,
         }) => bench::irradiance(&bench::IrradianceBench {
             scene,
@@ -1225,6 +1232,15 @@ fn execute_sharded(
             octree_depth,
             parts_only,
             samples: samples.map(|n| n as usize),
+            rings: if rings.is_empty() {
+                vec![if clipped {
+                    detp::estimate::AUTO_LEVELS
+                } else {
+                    1
+                }]
+            } else {
+                rings.into_iter().map(|n| n as usize).collect()
+            },
             clipped,
             light,
         }),
