@@ -75,7 +75,7 @@ impl Floor {
     fn of(flat: &[DVec2; 3], heights: &[f64; 3], cosine: f64, scale: f64) -> Option<Floor> {
         let (a, b) = (flat[1] - flat[0], flat[2] - flat[0]);
         let area = a.perp_dot(b);
-        if cosine.abs() < 0.5 || area == 0.0 || !area.is_finite() {
+        if cosine.is_nan() || cosine.abs() < 0.5 || area == 0.0 || !area.is_finite() {
             return None;
         }
         let edges = [0, 1, 2].map(|i| {
