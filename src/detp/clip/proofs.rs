@@ -304,14 +304,9 @@ impl Neighbourhood {
             let (foot, height) = self.foot(self.origin + along * at);
             (foot, height, f64::from(2.0 * lift + SURFACE_DROP * at))
         });
-        self.floors_first().any(|(index, floor)| {
-            let holds = ends
-                .iter()
-                .all(|&(foot, height, length)| floor.holds(foot, height, length));
-            if holds {
-                self.last_floor.set(index);
-            }
-            holds
+        self.some_floor(|floor| {
+            ends.iter()
+                .all(|&(foot, height, length)| floor.holds(foot, height, length))
         })
     }
 
@@ -321,14 +316,7 @@ impl Neighbourhood {
     pub(super) fn probe(&self, start: Vec3, length: f32) -> Option<bool> {
         let (foot, height) = self.foot(start);
         let length = f64::from(length);
-        let found = self.floors_first().any(|(index, floor)| {
-            let holds = floor.holds(foot, height, length);
-            if holds {
-                self.last_floor.set(index);
-            }
-            holds
-        });
-        if found {
+        if self.some_floor(|floor| floor.holds(foot, height, length)) {
             return Some(true);
         }
         if !self.complete {
@@ -356,13 +344,17 @@ impl Neighbourhood {
         (DVec2::new(p.dot(t), p.dot(b)), p.dot(n))
     }
 
-    /// The floors with their indices, the one that proved the last probe first: the
-    /// probes of a disc mostly land on one or two.
-    fn floors_first(&self) -> impl Iterator<Item = (usize, &Floor)> {
+    /// Whether some floor passes `test`, trying the one that passed last first (the
+    /// probes of a disc mostly land on one or two), and remembering which did.
+    fn some_floor(&self, test: impl Fn(&Floor) -> bool) -> bool {
         let last = self.last_floor.get().min(self.floors.len());
-        (last..self.floors.len())
+        let passed = (last..self.floors.len())
             .chain(0..last)
-            .map(|index| (index, &self.floors[index]))
+            .find(|&index| test(&self.floors[index]));
+        if let Some(index) = passed {
+            self.last_floor.set(index);
+        }
+        passed.is_some()
     }
 }
 
