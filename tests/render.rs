@@ -693,3 +693,203 @@ fn stratified_samples_give_the_covered_fraction_of_an_edge_pixel() {
     ]);
     assert_eq!(bad.status.code(), Some(2));
 }
+
+/// Renders the Cornell box at pixels, `extra` flags added; the picture and its statistics.
+fn cornell_at_pixels(
+    dir: &Path,
+    name: &str,
+    extra: &[&str],
+) -> (exr_reader::ExrImage, serde_json::Value) {
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box.gltf");
+    let out = dir.join(format!("{name}.exr"));
+    let stats = dir.join(format!("{name}.json"));
+    let mut args = vec![
+        "render",
+        scene.to_str().unwrap(),
+        "--at-pixels",
+        "--width",
+        "128",
+        "--photons",
+        "3e5",
+        "--out",
+        out.to_str().unwrap(),
+        "--stats",
+        stats.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    detp_ok(&args);
+    let stats = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    (read_exr(&out), stats)
+}
+
+#[test]
+fn a_strided_picture_is_the_per_pixel_one_with_a_fraction_of_the_discs() {
+    let dir = tempfile::tempdir().unwrap();
+    let (every, _) = cornell_at_pixels(dir.path(), "every", &[]);
+    let (strided, stats) = cornell_at_pixels(dir.path(), "strided", &["--pixel-stride", "2"]);
+    let points = stats["points"].as_u64().unwrap();
+    let between = stats["interpolated_points"].as_u64().unwrap();
+    let discs = stats["disc_points"].as_u64().unwrap();
+    assert_eq!(discs + between, points);
+    assert!(between * 3 > points, "{between} of {points} interpolated");
+    // The same photons reach both pictures; what differs is the interpolation of the
+    // bounced light between anchors and the direct light's own samples (0.5 %), against
+    // which each picture's noise at 3·10⁵ photons is some 20 %.
+    let sum = |image: &exr_reader::ExrImage, p: usize| rgb(image, p).iter().sum::<f32>() as f64;
+    let pixels = every.channels["R"].len();
+    let (mut squared_difference, mut squared) = (0.0, 0.0);
+    for p in 0..pixels {
+        let (a, b) = (sum(&every, p), sum(&strided, p));
+        squared_difference += (b - a) * (b - a);
+        squared += a * a;
+        if a == 0.0 {
+            assert_eq!(b, 0.0, "pixel {p}: a miss stays a miss");
+        }
+    }
+    let relative = (squared_difference / squared).sqrt();
+    assert!(relative < 0.01, "relative RMS difference {relative}");
+}
+
+/// The 1 m grey ground under a sun from +x at 45° and a blocker 0.4 m up over x ∈ [0.6,
+/// 1.6], whose shadow's edge crosses the ground at x = 0.2.
+fn shadow_edge_scene(dir: &Path) -> String {
+    let (h, x0, x1) = (0.4, 0.6, 1.6);
+    let blocker = MeshData {
+        name: "blocker".into(),
+        positions: vec![
+            Vec3::new(x0, h, -1.0),
+            Vec3::new(x1, h, -1.0),
+            Vec3::new(x1, h, 1.0),
+            Vec3::new(x0, h, 1.0),
+        ],
+        indices: vec![0, 3, 2, 0, 2, 1],
+        material: 0,
+        ..MeshData::default()
+    };
+    let doc = GltfDocument {
+        meshes: vec![square("ground", 0.0, 1.0, 0, 1.0), blocker],
+        materials: vec![material("grey", 0.5)],
+        lights: vec![PunctualLight {
+            name: "sun".into(),
+            kind: LightData::Directional,
+            color: Vec3::ONE,
+            intensity: 3.0,
+            position: Vec3::ZERO,
+            direction: Vec3::new(-1.0, -1.0, 0.0).normalize(),
+        }],
+        cameras: vec![camera_above("top", true)],
+        ..GltfDocument::default()
+    };
+    write(dir, "edge.gltf", &doc).display().to_string()
+}
+
+#[test]
+fn a_strided_picture_keeps_a_hard_shadow_edge() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = shadow_edge_scene(dir.path());
+    let picture = |stride: &str| {
+        let out = dir.path().join(format!("edge{stride}.exr"));
+        detp_ok(&[
+            "render",
+            &scene,
+            "--at-pixels",
+            "--pixel-stride",
+            stride,
+            "--width",
+            "60",
+            "--photons",
+            "2e5",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        read_exr(&out)
+    };
+    let (every, strided) = (picture("1"), picture("3"));
+    // Sunlit ground: E = 3 cos 45° W/m² by one exact shadow ray, L = ρE/π, and a little
+    // light from the blocker's underside; in the shadow only that little.
+    let lit = 0.5 * 3.0 * std::f32::consts::FRAC_1_SQRT_2 / PI;
+    let n = 60;
+    let (mut shaded, mut sunlit) = (0, 0);
+    for j in 0..n {
+        for i in 0..n {
+            let (x, z) = ground_point(i, j, n);
+            if !(x.abs() < 0.49 && z.abs() < 0.49) {
+                continue;
+            }
+            let p = j * n + i;
+            let [a, b] = [rgb(&every, p)[0], rgb(&strided, p)[0]];
+            assert!(
+                (a - b).abs() < 0.03 * lit,
+                "pixel ({i}, {j}) at x = {x}: {a} per pixel, {b} strided"
+            );
+            if x > 0.2 {
+                shaded += usize::from(a < 0.2 * lit);
+            } else {
+                sunlit += usize::from(a > 0.95 * lit);
+            }
+        }
+    }
+    assert!(
+        shaded > 200 && sunlit > 500,
+        "{shaded} shaded, {sunlit} sunlit pixels"
+    );
+}
+
+#[test]
+fn a_pixel_stride_is_refused_where_it_cannot_apply() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = sun_plane_scene(dir.path());
+    let out = dir.path().join("refused.exr");
+    let base = ["render", scene.as_str(), "--out", out.to_str().unwrap()];
+    for extra in [
+        vec!["--pixel-stride", "2"],
+        vec!["--at-pixels", "--pixel-stride", "2", "--target-error", "5%"],
+        vec![
+            "--at-pixels",
+            "--pixel-stride",
+            "2",
+            "--shard",
+            "0/2",
+            "--partial",
+            "p.part",
+        ],
+        vec!["--at-pixels", "--pixel-stride", "0"],
+    ] {
+        let mut args = base.to_vec();
+        args.extend(extra.iter().copied());
+        let run = detp(&args);
+        assert_eq!(run.status.code(), Some(2), "{extra:?}");
+        assert!(
+            String::from_utf8_lossy(&run.stderr).contains("pixel-stride"),
+            "{extra:?}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+    }
+    assert!(!out.exists(), "nothing written");
+}
+
+#[test]
+fn a_strided_picture_is_the_same_at_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let (scene, _, _) = grid_scene(dir.path());
+    let picture = |threads: &str| {
+        let out = dir.path().join(format!("s{threads}.exr"));
+        detp_ok(&[
+            "--threads",
+            threads,
+            "render",
+            scene.as_str(),
+            "--at-pixels",
+            "--pixel-stride",
+            "2",
+            "--width",
+            "32",
+            "--photons",
+            "1e5",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        std::fs::read(&out).unwrap()
+    };
+    assert_eq!(picture("1"), picture("2"));
+}

@@ -377,10 +377,18 @@ struct RenderFlags {
     /// Image height in pixels (default: from the width and the camera's aspect ratio).
     #[arg(long, value_name = "PIXELS")]
     height: Option<u32>,
-    /// Estimate irradiance with DETP at each pixel's visible point (one disc per pixel)
-    /// instead of at the visible vertices, interpolated over each triangle.
+    /// Estimate irradiance with DETP at the pixels' visible points (a disc per sample, or
+    /// per --pixel-stride-th) instead of at the visible vertices, interpolated over each
+    /// triangle.
     #[arg(long)]
     at_pixels: bool,
+    /// With --at-pixels: a disc at every N-th sample along each axis only, the light that
+    /// has bounced interpolated between them where they lie on the sample's surface and
+    /// within half their disc radius (others get their own disc, in a second pass on the
+    /// same photons); the direct light at every sample. N² times fewer discs on smooth
+    /// surfaces. 1: a disc at every sample. Not with --shard or --target-error
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=16))]
+    pixel_stride: u32,
     /// Samples per pixel: a perfect square k² (1, 4, 9, …, 256), on a stratified k × k grid,
     /// averaged (box filter); with --at-pixels each sample gets its own disc.
     #[arg(long, default_value_t = 1, value_parser = parse_square)]
@@ -1167,6 +1175,7 @@ fn execute_sharded(
                 width: f.width,
                 height: f.height,
                 at_pixels: f.at_pixels,
+                pixel_stride: f.pixel_stride,
                 samples_side: f.spp.isqrt(),
                 refine: f.refine,
                 out: f.out,

@@ -4,10 +4,13 @@
 use super::commands::{build_bvh, load_scene};
 use super::irradiance::{estimate, write_part_stats, write_stats, Estimated, Sharding};
 use super::{check_memory, Failure};
-use detp::estimate::{Options, PhaseClock};
+use detp::detp::points::Points;
+use detp::estimate::direct::direct_irradiance;
+use detp::estimate::{DirectMode, Estimate, Options, PhaseClock, Progress};
 use detp::output::image::{self, Precision};
-use detp::render::{self, View, VisibleVertices};
+use detp::render::{self, stride, View, VisibleVertices};
 use detp::scene::{Projection, Scene};
+use glam::DVec3;
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -18,6 +21,9 @@ pub struct RenderArgs {
     pub width: Option<u32>,
     pub height: Option<u32>,
     pub at_pixels: bool,
+    /// With `at_pixels`: discs at every this-many samples along each axis, the bounced
+    /// light interpolated between (1: a disc every sample).
+    pub pixel_stride: u32,
     /// Samples per pixel side: k × k stratified rays per pixel.
     pub samples_side: u32,
     /// Cut triangles to this edge length (m, or % of the diagonal) before taking vertices.
@@ -92,7 +98,157 @@ fn choose_view(args: &RenderArgs, scene: &Scene) -> Result<View, Failure> {
     })
 }
 
+/// Irradiance at every hit point, with discs only where [`render::stride`] says and the
+/// bounced light interpolated between them; the direct light at every point. Returns the
+/// estimate of the first pass's discs (its statistics and choices are the run's) and the
+/// irradiance per point.
+fn strided(
+    scene: &Scene,
+    bvh: &detp::embree::TriangleScene,
+    points: &Points,
+    of_sample: &[u32],
+    view: &View,
+    args: &RenderArgs,
+    phases: &mut PhaseClock,
+) -> Result<(Estimate, Vec<DVec3>), Failure> {
+    let k = args.samples_side;
+    let plan = stride::plan(
+        points,
+        of_sample,
+        (view.width * k) as usize,
+        (view.height * k) as usize,
+        args.pixel_stride as usize,
+        |x, y| render::sample_at(view.width, k, x, y),
+    );
+    let options = &args.estimation;
+    let whole = |pts: &Points, phases: &mut PhaseClock| match estimate(
+        scene,
+        bvh,
+        pts,
+        options,
+        phases,
+        &Sharding::Whole,
+        "render --at-pixels",
+    )? {
+        Estimated::Whole(e) => Ok(e),
+        Estimated::Part(_) => Err(Failure::Internal("a whole run gave a part".into())),
+    };
+    let first = whole(&stride::subset(points, &plan.discs), phases)?;
+    let mut values = PointValues::new(points.len());
+    values.keep(&plan.discs, &first);
+    let (between, own): (Vec<&stride::Between>, Vec<&stride::Between>) = plan
+        .between
+        .iter()
+        .partition(|b| b.within_discs(points, &values.disc_radius));
+    let own: Vec<u32> = own.iter().map(|b| b.point).collect();
+    if !own.is_empty() {
+        // The same photons again, for the samples whose anchors' discs turned out too small.
+        let mut second = PhaseClock::start();
+        let e = whole(&stride::subset(points, &own), &mut second)?;
+        values.keep(&own, &e);
+    }
+    phases.lap("second_pass_seconds");
+    let between_points: Vec<u32> = between.iter().map(|b| b.point).collect();
+    let direct = match (&first.direct, options.direct) {
+        (Some(_), DirectMode::ShadowRays) => {
+            let at = stride::subset(points, &between_points);
+            let bars = super::progress::PhaseBars::default();
+            bars.report(Progress::Begin {
+                phase: "direct light between discs",
+                total: at.len() as u64,
+                unit: "points",
+            });
+            let d = direct_irradiance(
+                scene,
+                bvh,
+                &at.positions,
+                &at.normals,
+                options.direct_samples,
+                options.seed ^ BETWEEN_SEED,
+                &|n| bars.report(Progress::Advance(n)),
+            );
+            bars.report(Progress::End);
+            Some(d)
+        }
+        _ => None,
+    };
+    for (i, b) in between.iter().enumerate() {
+        let own_direct = direct.as_ref().map_or(DVec3::ZERO, |d| d.irradiance[i]);
+        values.irradiance[b.point as usize] = own_direct + b.mix(&values.bounced);
+    }
+    phases.lap("between_seconds");
+    println!(
+        "pixel stride {}: discs at {} of {} points ({} in a second pass), the bounced light of the other {} interpolated",
+        args.pixel_stride,
+        plan.discs.len() + own.len(),
+        points.len(),
+        own.len(),
+        between.len()
+    );
+    let mut first = first;
+    let stats = &mut first.stats;
+    stats.insert("pixel_stride".into(), json!(args.pixel_stride));
+    stats.insert("disc_points".into(), json!(plan.discs.len() + own.len()));
+    stats.insert("second_pass_points".into(), json!(own.len()));
+    stats.insert("interpolated_points".into(), json!(between.len()));
+    if let Some(d) = &direct {
+        stats.insert(
+            "direct_between".into(),
+            json!({"shadow_rays": d.shadow_rays, "area_samples": d.area_samples}),
+        );
+    }
+    Ok((first, values.irradiance))
+}
+
+/// Per point of a strided picture: its irradiance, the part of it that has bounced, and
+/// the radius its disc chose (0 before it has one).
+struct PointValues {
+    irradiance: Vec<DVec3>,
+    bounced: Vec<DVec3>,
+    disc_radius: Vec<f32>,
+}
+
+impl PointValues {
+    fn new(points: usize) -> PointValues {
+        PointValues {
+            irradiance: vec![DVec3::ZERO; points],
+            bounced: vec![DVec3::ZERO; points],
+            disc_radius: vec![0.0; points],
+        }
+    }
+
+    /// Takes the values of `e`, estimated at the points `indices`.
+    fn keep(&mut self, indices: &[u32], e: &Estimate) {
+        for (j, &p) in indices.iter().enumerate() {
+            let p = p as usize;
+            let direct = e.direct.as_ref().map_or(DVec3::ZERO, |d| d.irradiance[j]);
+            self.irradiance[p] = e.irradiance[j];
+            self.bounced[p] = e.irradiance[j] - direct;
+            self.disc_radius[p] = e.disc_radius[j];
+        }
+    }
+}
+
+/// Seeds the direct light between discs apart from the discs' own (which is keyed by the
+/// same point indices, counted in another list).
+const BETWEEN_SEED: u64 = 0x9e37_79b9_7f4a_7c15;
+
 pub fn run(args: &RenderArgs) -> Result<(), Failure> {
+    if args.pixel_stride > 1 && !args.at_pixels {
+        return Err(Failure::Input(
+            "--pixel-stride spaces the discs of --at-pixels; without it irradiance is taken at vertices".into(),
+        ));
+    }
+    if args.pixel_stride > 1 && !matches!(args.sharding, Sharding::Whole) {
+        return Err(Failure::Input(
+            "--pixel-stride decides after the first pass which samples need their own disc, which a shard cannot: shard with --pixel-stride 1".into(),
+        ));
+    }
+    if args.pixel_stride > 1 && args.estimation.target_error.is_some() {
+        return Err(Failure::Input(
+            "--pixel-stride may need a second pass on the photons the first one used, which --target-error leaves open: give --photons, or --pixel-stride 1".into(),
+        ));
+    }
     if args.at_pixels && args.refine.is_some() {
         return Err(Failure::Input(
             "--refine cuts the mesh for vertex values; --at-pixels estimates at the hit points and needs none"
@@ -152,7 +308,15 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
     }
     phases.lap("primary_rays_seconds");
 
-    let (radiance, estimate, points) = if args.at_pixels {
+    let (radiance, estimate, points) = if args.at_pixels && args.pixel_stride > 1 {
+        let (points, of_sample) = render::hit_points(mesh, &hits);
+        let (e, irradiance) = strided(&scene, bvh, &points, &of_sample, &view, args, &mut phases)?;
+        (
+            render::radiance_at_hits(mesh, &hits, &of_sample, &irradiance),
+            e,
+            points.len(),
+        )
+    } else if args.at_pixels {
         let (points, of_pixel) = render::hit_points(mesh, &hits);
         let e = match estimate(
             &scene,

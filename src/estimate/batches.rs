@@ -339,6 +339,7 @@ pub(super) fn photon_map(
     Estimate {
         bias: vec![DVec3::NAN; e.len()],
         disc_radius: vec![plan.radius; e.len()],
+        direct: plan.direct.take(),
         irradiance: e,
         standard_error: se,
         method: Method::PhotonMap,

@@ -165,6 +165,7 @@ fn assemble(
         standard_error: estimates.standard_error,
         bias: estimates.bias,
         disc_radius,
+        direct,
         method: first.method,
         radius: first.radius,
         notes: first.notes.clone(),

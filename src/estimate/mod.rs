@@ -214,6 +214,9 @@ pub struct Estimate {
     pub bias: Vec<DVec3>,
     /// The disc radius each point was estimated at (m): d/2ˡ for its chosen level l.
     pub disc_radius: Vec<f32>,
+    /// The part of `irradiance` and of its standard error that came from shadow rays, per
+    /// point; None when DETP counts all light (`--direct detp`).
+    pub direct: Option<DirectLight>,
     pub method: Method,
     /// Outer disc radius d (m): every disc is indexed at it.
     pub radius: f32,
@@ -236,6 +239,10 @@ impl Estimate {
         self.standard_error.truncate(points);
         self.bias.truncate(points);
         self.disc_radius.truncate(points);
+        if let Some(d) = &mut self.direct {
+            d.irradiance.truncate(points);
+            d.standard_error.truncate(points);
+        }
     }
 }
 

@@ -12,6 +12,8 @@
 //! A sample whose ray leaves the scene shows the sky's radiance (`Scene::sky`) where the
 //! ray goes up, and black where it goes down or the scene has no sky.
 
+pub mod stride;
+
 use crate::detp::points::Points;
 use crate::embree::TriangleScene;
 use crate::scene::{Camera, Projection, Scene};
@@ -157,6 +159,13 @@ pub fn primary_hits(
             })
         })
         .collect()
+}
+
+/// The index in the order of [`primary_hits`] of the sample at column `x`, row `y` of
+/// the whole picture's `width·k` × `height·k` sample grid.
+pub fn sample_at(width: u32, k: u32, x: usize, y: usize) -> usize {
+    let (k, width) = (k as usize, width as usize);
+    ((y / k) * width + x / k) * k * k + (y % k) * k + x % k
 }
 
 /// The ray of sample `i` in the order of [`primary_hits`].
