@@ -3,7 +3,9 @@
 //! the radiance each pixel sees, the mean over its samples of
 //! `L = Le + albedo/π · E`, from irradiance that the caller computed at the points this
 //! module asks for: the scene's vertices the picture shows (interpolated barycentrically)
-//! or the visible hit points themselves. It traces no photons and estimates nothing.
+//! or the visible hit points themselves — all of them, or anchors every N-th sample with
+//! the bounced light between them interpolated ([`stride`]). It traces no photons and
+//! estimates nothing.
 //!
 //! Sides: a pixel sees the side of a triangle its ray arrives at. Irradiance is asked for
 //! on that side (the vertex normal, or its negation for a back face), and emission counts
