@@ -297,8 +297,16 @@ fn an_unknown_camera_is_refused_with_the_cameras_there_are() {
 }
 
 fn sun_plane_scene(dir: &Path) -> String {
+    sun_scene(dir, "sun.gltf", Vec::new(), Vec3::NEG_Y)
+}
+
+/// The 1 m grey ground with `more` meshes (of its material), under a 3 W/m² sun shining
+/// along `direction`, seen by an orthographic camera from above.
+fn sun_scene(dir: &Path, file: &str, more: Vec<MeshData>, direction: Vec3) -> String {
+    let mut meshes = vec![square("ground", 0.0, 1.0, 0, 1.0)];
+    meshes.extend(more);
     let doc = GltfDocument {
-        meshes: vec![square("ground", 0.0, 1.0, 0, 1.0)],
+        meshes,
         materials: vec![material("grey", 0.5)],
         lights: vec![PunctualLight {
             name: "sun".into(),
@@ -306,12 +314,12 @@ fn sun_plane_scene(dir: &Path) -> String {
             color: Vec3::ONE,
             intensity: 3.0,
             position: Vec3::ZERO,
-            direction: Vec3::NEG_Y,
+            direction,
         }],
         cameras: vec![camera_above("top", true)],
         ..GltfDocument::default()
     };
-    write(dir, "sun.gltf", &doc).display().to_string()
+    write(dir, file, &doc).display().to_string()
 }
 
 #[test]
@@ -766,21 +774,12 @@ fn shadow_edge_scene(dir: &Path) -> String {
         material: 0,
         ..MeshData::default()
     };
-    let doc = GltfDocument {
-        meshes: vec![square("ground", 0.0, 1.0, 0, 1.0), blocker],
-        materials: vec![material("grey", 0.5)],
-        lights: vec![PunctualLight {
-            name: "sun".into(),
-            kind: LightData::Directional,
-            color: Vec3::ONE,
-            intensity: 3.0,
-            position: Vec3::ZERO,
-            direction: Vec3::new(-1.0, -1.0, 0.0).normalize(),
-        }],
-        cameras: vec![camera_above("top", true)],
-        ..GltfDocument::default()
-    };
-    write(dir, "edge.gltf", &doc).display().to_string()
+    sun_scene(
+        dir,
+        "edge.gltf",
+        vec![blocker],
+        Vec3::new(-1.0, -1.0, 0.0).normalize(),
+    )
 }
 
 #[test]

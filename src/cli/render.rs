@@ -133,7 +133,7 @@ fn strided(
         Estimated::Whole(e) => Ok(e),
         Estimated::Part(_) => Err(Failure::Internal("a whole run gave a part".into())),
     };
-    let first = whole(&stride::subset(points, &plan.discs), phases)?;
+    let first = whole(&points.subset(&plan.discs), phases)?;
     let mut values = PointValues::new(points.len());
     values.keep(&plan.discs, &first);
     let (between, own): (Vec<&stride::Between>, Vec<&stride::Between>) = plan
@@ -144,14 +144,14 @@ fn strided(
     if !own.is_empty() {
         // The same photons again, for the samples whose anchors' discs turned out too small.
         let mut second = PhaseClock::start();
-        let e = whole(&stride::subset(points, &own), &mut second)?;
+        let e = whole(&points.subset(&own), &mut second)?;
         values.keep(&own, &e);
     }
     phases.lap("second_pass_seconds");
     let between_points: Vec<u32> = between.iter().map(|b| b.point).collect();
     let direct = match (&first.direct, options.direct) {
         (Some(_), DirectMode::ShadowRays) => {
-            let at = stride::subset(points, &between_points);
+            let at = points.subset(&between_points);
             let bars = super::progress::PhaseBars::default();
             bars.report(Progress::Begin {
                 phase: "direct light between discs",

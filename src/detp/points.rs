@@ -35,6 +35,16 @@ impl Points {
         self.positions.is_empty()
     }
 
+    /// The points `indices`, in that order.
+    pub fn subset(&self, indices: &[u32]) -> Points {
+        let pick = |i: &u32| *i as usize;
+        Points {
+            positions: indices.iter().map(|i| self.positions[pick(i)]).collect(),
+            normals: indices.iter().map(|i| self.normals[pick(i)]).collect(),
+            world: indices.iter().map(|i| self.world[pick(i)]).collect(),
+        }
+    }
+
     /// Mean distance from each distinct position to the nearest other one: the paper's Δx
     /// (§3), which with the disc radius gives r = Δx/d. Coincident points (a vertex shared
     /// by two meshes, or asked for on both sides of a surface) count once, so that they do

@@ -147,18 +147,6 @@ fn on_surface_of(points: &Points, point: u32, anchor: u32) -> bool {
     n.dot(points.normals[a]) >= NORMAL_COS && n.dot(offset).abs() <= PLANE_SLOPE * offset.length()
 }
 
-/// The points `indices` of `points`, in that order.
-pub fn subset(points: &Points, indices: &[u32]) -> Points {
-    let mut out = Points::default();
-    for &i in indices {
-        let i = i as usize;
-        out.positions.push(points.positions[i]);
-        out.normals.push(points.normals[i]);
-        out.world.push(points.world[i]);
-    }
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
