@@ -437,6 +437,40 @@ fn auto_radius_shrinks_as_the_sixth_root_of_the_photons() {
     assert!((crossings / small.crossings_per_disc - 1.0).abs() < 1e-4);
 }
 
+/// The defaults but for the photons and the radius.
+fn with_radius(
+    scene: &Scene,
+    bvh: &detp::embree::TriangleScene,
+    points: &detp::detp::points::Points,
+    photons: u64,
+    radius: Radius,
+) -> detp::estimate::Estimate {
+    let options = Options {
+        photons,
+        radius,
+        ..Options::default()
+    };
+    estimate(scene, bvh, points, &options, &|_| {}).unwrap()
+}
+
+/// `--radius global` is the outer disc of `--radius auto` at every point: the same bits as
+/// that radius given in metres.
+#[test]
+fn the_global_radius_is_the_per_point_rules_outer_disc_everywhere() {
+    let scene = load_scene(&cornell_path());
+    let bvh = bvh(&scene);
+    let pts = detp::detp::points::samples(&scene, 300, 3);
+    let run = |radius| with_radius(&scene, &bvh, &pts, 300_000, radius);
+    let per_point = run(Radius::Auto);
+    let global = run(Radius::Global);
+    let given = run(Radius::Absolute(per_point.radius));
+    assert_eq!(global.radius, per_point.radius);
+    assert!(global.disc_radius.iter().all(|&d| d == per_point.radius));
+    assert_eq!(global.irradiance, given.irradiance);
+    assert_eq!(global.standard_error, given.standard_error);
+    assert_eq!(global.bias, given.bias);
+}
+
 /// A pocket between two boxes under a point light: the floor in their 3 cm gap, 3 cm in
 /// from the gap's open end, sees no light directly (the box beside it shadows it), while the
 /// floor 5.5 cm away beyond the end is lit. A disc as large as the photon density allows on
@@ -490,14 +524,7 @@ fn a_pocket_between_two_boxes_shrinks_its_disc_to_the_reference() {
         truth > 0.0 && truth_se < 0.02 * truth,
         "{truth} ± {truth_se}"
     );
-    let run = |radius| {
-        let options = Options {
-            photons: 8_000_000,
-            radius,
-            ..Options::default()
-        };
-        estimate(&scene, &bvh, &pts, &options, &|_| {}).unwrap()
-    };
+    let run = |radius| with_radius(&scene, &bvh, &pts, 8_000_000, radius);
     let per_point = run(Radius::Auto);
     assert_eq!(
         per_point.stats["direct"]["shadow_rays"], 1,

@@ -195,7 +195,7 @@ pub fn vertex_mesh(
     let metres = match length {
         Radius::Absolute(m) => m,
         Radius::Relative(f) => f * scene.bounds.diagonal(),
-        Radius::Auto => f32::NAN,
+        Radius::Auto | Radius::Global => f32::NAN,
     };
     if !(metres.is_finite() && metres > 0.0) {
         return Err(Failure::Input(format!(

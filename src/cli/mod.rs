@@ -433,7 +433,7 @@ fn parse_square(text: &str) -> Result<u32, String> {
 /// `--refine`: metres or a percentage of the diagonal.
 fn parse_length(text: &str) -> Result<detp::detp::points::Radius, String> {
     match text.parse::<detp::detp::points::Radius>() {
-        Ok(detp::detp::points::Radius::Auto) | Err(_) => Err(format!(
+        Ok(detp::detp::points::Radius::Auto | detp::detp::points::Radius::Global) | Err(_) => Err(format!(
             "'{text}' is not a length: give metres (0.05) or a percentage of the scene's diagonal (2%)"
         )),
         Ok(length) => Ok(length),
@@ -459,7 +459,9 @@ struct EstimationFlags {
     /// half, d/2, only estimates its bias); or auto: a radius for each point, at most d
     /// from the photon density (about 800·(N/10⁶)^(2/3) crossings per disc, so d shrinks
     /// as N^(-1/6)), and down to d/32 where the point's own crossings show bias (a pocket
-    /// between objects, a shadow's edge), chosen from the batches' paired differences.
+    /// between objects, a shadow's edge), chosen from the batches' paired differences; or
+    /// global: auto's outer d at every point (one radius for the scene, sized from the
+    /// photon density: the default before the radius per point, kept to compare with).
     #[arg(long, default_value = "auto")]
     radius: detp::detp::points::Radius,
     /// Direct light: shadow-rays (exact for point, spot and directional lights and --sun,
@@ -706,7 +708,9 @@ struct CompareFlags {
     #[arg(long, value_delimiter = ',', default_value = "1e5,1e6", value_parser = parse_count)]
     photons: Vec<u64>,
     /// Radii for DETP's discs and the landing estimator (comma-separated): metres, % of
-    /// the diagonal, or auto (from the photon density, as in `detp irradiance`).
+    /// the diagonal, auto (from the photon density, a radius per point, as in `detp
+    /// irradiance`) or global (auto's outer d at every point: `auto,global` compares the
+    /// two at equal error).
     #[arg(long, value_delimiter = ',', default_value = "auto,1%")]
     radius: Vec<detp::detp::points::Radius>,
     /// Sphere-cache ratios Q to try (comma-separated; the paper finds 0.6–0.7 best).

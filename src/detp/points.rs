@@ -264,6 +264,10 @@ pub enum Radius {
     /// photon pilot) as half the mean distance between neighbouring points, the paper's
     /// trade-off between bias and variance (§2.1).
     Auto,
+    /// `Auto`'s outer radius at every point: one radius for the whole scene, sized from
+    /// the photon density (the paper's one disc; the default before each point chose its
+    /// own). [`Radius::resolve`] takes it as `Auto`.
+    Global,
 }
 
 impl Radius {
@@ -271,7 +275,7 @@ impl Radius {
         match self {
             Radius::Absolute(r) => r,
             Radius::Relative(f) => f * scene.bounds.diagonal(),
-            Radius::Auto => 0.5 * points.mean_spacing(),
+            Radius::Auto | Radius::Global => 0.5 * points.mean_spacing(),
         }
     }
 }
@@ -279,11 +283,13 @@ impl Radius {
 impl FromStr for Radius {
     type Err = String;
     fn from_str(s: &str) -> Result<Radius, String> {
-        if s.trim() == "auto" {
-            return Ok(Radius::Auto);
+        match s.trim() {
+            "auto" => return Ok(Radius::Auto),
+            "global" => return Ok(Radius::Global),
+            _ => {}
         }
         let bad = || {
-            format!("'{s}' is not a radius: give metres (0.01), a percentage of the scene's diagonal (1%), or auto")
+            format!("'{s}' is not a radius: give metres (0.01), a percentage of the scene's diagonal (1%), auto or global")
         };
         let (number, relative) = match s.strip_suffix('%') {
             Some(n) => (n, true),
@@ -307,6 +313,7 @@ impl fmt::Display for Radius {
             Radius::Absolute(r) => write!(f, "{r} m"),
             Radius::Relative(x) => write!(f, "{}% of the diagonal", x * 100.0),
             Radius::Auto => f.write_str("auto, from the photon density"),
+            Radius::Global => f.write_str("global, auto's outer radius at every point"),
         }
     }
 }
@@ -364,5 +371,6 @@ mod tests {
         assert!("0%".parse::<Radius>().is_err());
         assert!("abc".parse::<Radius>().is_err());
         assert_eq!("auto".parse::<Radius>(), Ok(Radius::Auto));
+        assert_eq!(" global".parse::<Radius>(), Ok(Radius::Global));
     }
 }

@@ -216,21 +216,34 @@ fn outer_radius(
     let (radius, rule) = match options.radius {
         Radius::Absolute(r) => (r, RadiusRule::Fixed),
         Radius::Relative(f) => (f * scene.bounds.diagonal(), RadiusRule::Fixed),
-        Radius::Auto => {
+        Radius::Auto | Radius::Global => {
             let auto = auto_radius(scene, source.photons, source.counts.landings_per_photon);
-            notes.push(format!(
-                "radius auto: d ≤ {:.5} m, for ~{:.0} crossings per disc at {:.4e} landings/m², each point down to d/{} where bias shows",
-                auto.radius,
-                auto.crossings_per_disc,
-                auto.landing_density,
-                1u32 << (AUTO_LEVELS - 1)
-            ));
+            let per_point = options.radius == Radius::Auto;
+            notes.push(if per_point {
+                format!(
+                    "radius auto: d ≤ {:.5} m, for ~{:.0} crossings per disc at {:.4e} landings/m², each point down to d/{} where bias shows",
+                    auto.radius,
+                    auto.crossings_per_disc,
+                    auto.landing_density,
+                    1u32 << (AUTO_LEVELS - 1)
+                )
+            } else {
+                format!(
+                    "radius global: d = {:.5} m at every point, for ~{:.0} crossings per disc at {:.4e} landings/m²",
+                    auto.radius, auto.crossings_per_disc, auto.landing_density
+                )
+            });
             stats.insert(
                 "radius_auto".into(),
                 json!({"landing_density_per_m2": auto.landing_density,
                        "crossings_per_disc": auto.crossings_per_disc}),
             );
-            (auto.radius, RadiusRule::PerPoint)
+            let rule = if per_point {
+                RadiusRule::PerPoint
+            } else {
+                RadiusRule::Fixed
+            };
+            (auto.radius, rule)
         }
     };
     if !(radius.is_finite() && radius > 0.0) {

@@ -689,6 +689,7 @@ fn radius_label(radius: Option<Radius>) -> String {
     match radius {
         None => String::new(),
         Some(Radius::Auto) => "auto".into(),
+        Some(Radius::Global) => "global".into(),
         Some(Radius::Relative(f)) => format!("{}%", f * 100.0),
         Some(Radius::Absolute(m)) => format!("{m} m"),
     }
@@ -706,7 +707,9 @@ fn series(row: &CompareRow) -> String {
         Estimator::Photons(Method::PhotonMap) => "k",
         _ => "d",
     };
-    let tuned = if auto {
+    let tuned = if matches!(row.radius_setting, Some(Radius::Global)) {
+        format!("{parameter} global")
+    } else if auto {
         format!("{parameter} auto")
     } else {
         format!("best {parameter} swept")
