@@ -752,16 +752,7 @@ mod tests {
         origin: Vec3,
         direction: Vec3,
     ) -> Option<usize> {
-        let (_, _, [px, py, pz]) = crate::geom::disc::plane_meeting(
-            origin.x,
-            origin.y,
-            origin.z,
-            direction.x,
-            direction.y,
-            direction.z,
-            disc,
-        );
-        let r2 = px * px + py * py + pz * pz;
+        let (_, _, [px, py, pz], r2) = crate::geom::disc::meeting(origin, direction, disc);
         let outer = disc.radius * disc.radius;
         let ring = (1..support.levels)
             .take_while(|&l| r2 * f32::from(1u16 << (2 * l)) <= outer)
