@@ -42,7 +42,7 @@ name = "picture"
 command = "render"
 at-pixels = true
 width = 24
-outputs = ["image.exr", "preview.png"]
+outputs = ["image.exr", "preview.png", "pixels.csv"]
 
 [[job]]
 name = "broken"
@@ -123,6 +123,13 @@ fn jobs_run_fail_alone_and_resume() {
     assert_eq!(
         render_stats["run"]["width"], 24,
         "the command's own statistics are kept"
+    );
+    // The .csv output is the picture's visible points, a row per pixel on the scene.
+    let pixels = std::fs::read_to_string(out.join("picture/pixels.csv")).unwrap();
+    assert!(pixels.starts_with("x,y,z,nx,ny,nz\n"));
+    assert_eq!(
+        pixels.lines().count() as u64 - 1,
+        render_stats["run"]["pixels_on_scene"].as_u64().unwrap()
     );
     assert!(std::fs::read_to_string(out.join("summary.md"))
         .unwrap()

@@ -322,6 +322,78 @@ fn sun_scene(dir: &Path, file: &str, more: Vec<MeshData>, direction: Vec3) -> St
     write(dir, file, &doc).display().to_string()
 }
 
+/// The ground (x, z ∈ [−0.5, 0.5] at y = 0) from above: its visible points are the pixel
+/// centres' rays meeting y = 0, in sample order, facing up; from below, the same points
+/// facing the camera under them.
+#[test]
+fn hit_points_are_where_the_pixels_rays_meet_the_surface() {
+    let dir = tempfile::tempdir().unwrap();
+    let doc = GltfDocument {
+        meshes: vec![square("ground", 0.0, 1.0, 0, 1.0)],
+        materials: vec![MaterialData {
+            double_sided: true,
+            ..material("grey", 0.5)
+        }],
+        lights: vec![PunctualLight {
+            name: "sun".into(),
+            kind: LightData::Directional,
+            color: Vec3::ONE,
+            intensity: 3.0,
+            position: Vec3::ZERO,
+            direction: Vec3::NEG_Y,
+        }],
+        cameras: vec![camera_above("top", true), camera_below("bottom")],
+        ..GltfDocument::default()
+    };
+    let scene = write(dir.path(), "ground.gltf", &doc).display().to_string();
+    let n = 40;
+    for (camera, up) in [("top", 1.0), ("bottom", -1.0)] {
+        let out = dir.path().join(format!("{camera}.exr"));
+        let points = dir.path().join(format!("{camera}.csv"));
+        detp_ok(&[
+            "render",
+            &scene,
+            "--camera",
+            camera,
+            "--width",
+            "40",
+            "--photons",
+            "1e4",
+            "--out",
+            out.to_str().unwrap(),
+            "--hit-points",
+            points.to_str().unwrap(),
+        ]);
+        let text = std::fs::read_to_string(&points).unwrap();
+        let mut lines = text.lines();
+        assert_eq!(lines.next(), Some("x,y,z,nx,ny,nz"));
+        let rows: Vec<Vec<f32>> = lines
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect();
+        // Pixel (i, j) from below sees the point pixel (i, j) from above sees mirrored in
+        // x: the camera's right is −x there.
+        let mut expected = Vec::new();
+        for j in 0..n {
+            for i in 0..n {
+                let (x, z) = ground_point(i, j, n);
+                let x = x * up;
+                if x.abs() < 0.5 && z.abs() < 0.5 {
+                    expected.push([x, 0.0, z, 0.0, up, 0.0]);
+                }
+            }
+        }
+        assert_eq!(rows.len(), expected.len(), "{camera}");
+        for (row, want) in rows.iter().zip(&expected) {
+            for (got, want) in row.iter().zip(want) {
+                assert!(
+                    (got - want).abs() < 1e-5,
+                    "{camera}: {row:?} against {want:?}"
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn at_pixels_the_plane_under_a_sun_has_its_analytic_radiance() {
     let dir = tempfile::tempdir().unwrap();

@@ -147,7 +147,16 @@ fn read_jobs(file: &Path, table: &toml::Table) -> Result<Vec<Job>, Failure> {
             .iter()
             .filter(|(k, _)| !JOB_KEYS.contains(&k.as_str()))
         {
-            if ["threads", "max-memory", "out", "stats", "preview"].contains(&key.as_str()) {
+            if [
+                "threads",
+                "max-memory",
+                "out",
+                "stats",
+                "preview",
+                "hit-points",
+            ]
+            .contains(&key.as_str())
+            {
                 return Err(problem(
                     file,
                     format!(
@@ -265,12 +274,24 @@ fn command_line(job: &Job, folder: &Path) -> Result<Vec<String>, String> {
                 .copied()
                 .filter(|o| o.ends_with(".png"))
                 .collect();
-            if exr.len() != 1 || png.len() > 1 || exr.len() + png.len() != outputs.len() {
-                return Err("a render job writes one .exr and at most one .png".into());
+            let csv: Vec<&String> = outputs
+                .iter()
+                .copied()
+                .filter(|o| o.ends_with(".csv"))
+                .collect();
+            if exr.len() != 1
+                || png.len() > 1
+                || csv.len() > 1
+                || exr.len() + png.len() + csv.len() != outputs.len()
+            {
+                return Err("a render job writes one .exr, at most one .png (its preview) and at most one .csv (its pixels' visible points)".into());
             }
             line.extend(["--out".into(), path(exr[0])]);
             if let Some(p) = png.first() {
                 line.extend(["--preview".into(), path(p)]);
+            }
+            if let Some(p) = csv.first() {
+                line.extend(["--hit-points".into(), path(p)]);
             }
         }
         "irradiance" => {

@@ -411,6 +411,13 @@ struct RenderFlags {
     /// maps to 0.18).
     #[arg(long, value_name = "SCALE")]
     exposure: Option<f32>,
+    /// Also write the frame's visible points as a points CSV (x,y,z,nx,ny,nz in world
+    /// coordinates, metres; a row per sample that sees a surface, in sample order from the
+    /// top-left, each normal turned to the side the camera sees): the input of `detp
+    /// reference` and `detp compare --points`, to path trace or compare at the picture's
+    /// own pixels.
+    #[arg(long, value_name = "FILE.csv")]
+    hit_points: Option<PathBuf>,
     /// Also write run statistics as JSON.
     #[arg(long, value_name = "FILE.json")]
     stats: Option<PathBuf>,
@@ -1190,6 +1197,7 @@ fn execute_sharded(
                 },
                 preview: f.preview,
                 exposure: f.exposure,
+                hit_points: f.hit_points,
                 stats: f.stats,
                 estimation: f.estimation.estimation(memory_limit),
                 load: f.load,

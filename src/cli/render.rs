@@ -2,7 +2,7 @@
 //! optional PNG preview.
 
 use super::commands::{build_bvh, load_scene};
-use super::irradiance::{estimate, write_part_stats, write_stats, Estimated, Sharding};
+use super::irradiance::{coordinate, estimate, write_part_stats, write_stats, Estimated, Sharding};
 use super::{check_memory, Failure};
 use detp::detp::points::Points;
 use detp::estimate::direct::direct_irradiance;
@@ -32,6 +32,8 @@ pub struct RenderArgs {
     pub precision: Precision,
     pub preview: Option<PathBuf>,
     pub exposure: Option<f32>,
+    /// Where to write the samples' visible points as a points CSV.
+    pub hit_points: Option<PathBuf>,
     pub stats: Option<PathBuf>,
     pub estimation: Options,
     /// Loading flags, and the light added to the scene (--sun, --sky).
@@ -96,6 +98,19 @@ fn choose_view(args: &RenderArgs, scene: &Scene) -> Result<View, Failure> {
         Some(c) => View::from_camera(c, width, height),
         None => View::framing(scene, width, height),
     })
+}
+
+/// The visible points as a points CSV (x,y,z,nx,ny,nz, world coordinates), written whole
+/// or not at all.
+fn write_hit_points(path: &std::path::Path, points: &Points) -> Result<(), Failure> {
+    use std::fmt::Write;
+    let mut csv = String::from("x,y,z,nx,ny,nz\n");
+    for (w, n) in points.world.iter().zip(&points.normals) {
+        let (x, y, z) = (coordinate(w.x), coordinate(w.y), coordinate(w.z));
+        let _ = writeln!(csv, "{x},{y},{z},{},{},{}", n.x, n.y, n.z);
+    }
+    detp::atomic::write_bytes(path, csv.as_bytes())
+        .map_err(|e| Failure::Input(format!("{}: cannot write ({e})", path.display())))
 }
 
 /// Irradiance at every hit point, with discs only where [`render::stride`] says and the
@@ -307,6 +322,9 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
         );
     }
     phases.lap("primary_rays_seconds");
+    if let Some(path) = &args.hit_points {
+        write_hit_points(path, &render::hit_points(mesh, &hits).0)?;
+    }
 
     let (radiance, estimate, points) = if args.at_pixels && args.pixel_stride > 1 {
         let (points, of_sample) = render::hit_points(mesh, &hits);
