@@ -207,6 +207,86 @@ fn direct_light_from_an_emissive_rectangle_matches_the_configuration_factor() {
     assert!(direct.shadow_rays > 0 && direct.area_samples >= 32 * xs.len() as u64);
 }
 
+/// ∫∫ over [x0, x1] × [z0, z1] of a parallel rectangle at height h, from the point's
+/// foot, by corner rectangles (signed where the foot lies outside).
+fn rectangle_from_foot(x0: f64, x1: f64, z0: f64, z1: f64, h: f64) -> f64 {
+    let f = |u: f64, v: f64| u.signum() * v.signum() * corner_rectangle(u.abs(), v.abs(), h);
+    f(x1, z1) - f(x0, z1) - f(x1, z0) + f(x0, z0)
+}
+
+#[test]
+fn a_lamp_half_hidden_by_a_blocker_gives_the_visible_parts_configuration_factor() {
+    // A lamp [−s, s]² at height h, a black sheet at h/2 over x < 0: from a floor point at
+    // (px, 0, 0) the sheet hides exactly the lamp's x < −px, so the direct light is the
+    // configuration factor of the rectangle [−px, s] × [−s, s]. The samples estimate the
+    // visible share of the closed-form unoccluded light: nonzero error here (a penumbra),
+    // none where the lamp is seen whole.
+    let dir = tempfile::tempdir().unwrap();
+    let (h, half) = (0.8f32, 0.3f32);
+    let le = 4.0f32;
+    let mut sheet = square("sheet", 0.5 * h, 4.0, 0, -1.0);
+    for p in &mut sheet.positions {
+        p.x -= 2.0;
+    }
+    let doc = GltfDocument {
+        meshes: vec![
+            square("floor", 0.0, 6.0, 0, 1.0),
+            square("lamp", h, 2.0 * half, 1, -1.0),
+            sheet,
+        ],
+        materials: vec![
+            MaterialData {
+                double_sided: true,
+                ..material("black", 0.0)
+            },
+            MaterialData {
+                name: "lamp".into(),
+                base_color: Vec3::ZERO,
+                emission: Vec3::splat(le),
+                ..MaterialData::default()
+            },
+        ],
+        ..GltfDocument::default()
+    };
+    let path = write(dir.path(), "half-lamp.glb", &doc);
+    let scene = load_scene(&path);
+    let bvh = bvh(&scene);
+    let xs = [0.0f32, 0.1, 0.2];
+    let at: Vec<(Vec3, Vec3)> = xs
+        .iter()
+        .map(|&x| (Vec3::new(x, 0.0, 0.0), Vec3::Y))
+        .collect();
+    let pts = points_at(&scene, &at);
+    let direct = direct_irradiance(
+        &scene,
+        &bvh,
+        &pts.positions,
+        &pts.normals,
+        DirectSamples::Auto,
+        5,
+        &|_| {},
+    );
+    let (s, hh) = (f64::from(half), f64::from(h));
+    for (i, &x) in xs.iter().enumerate() {
+        let px = f64::from(x);
+        let want = f64::from(le) * rectangle_from_foot(-2.0 * px, s - px, -s, s, hh);
+        let whole = f64::from(le) * rectangle_from_foot(-s - px, s - px, -s, s, hh);
+        let (e, se) = (
+            luminance(direct.irradiance[i]),
+            luminance(direct.standard_error[i]),
+        );
+        assert!(want < 0.9 * whole, "the sheet hides part of the lamp");
+        assert!(se > 0.0, "x = {x}: a penumbra has an error");
+        assert!(
+            (e - want).abs() <= 4.0 * se,
+            "x = {x}: {e} ± {se} against {want}"
+        );
+        // Half a lamp hidden is the hardest case for the samples (a visible share of ½);
+        // the 1 024 samples `auto` takes at most leave about 1.5 %.
+        assert!(se <= 0.03 * want, "x = {x}: se {se} of {want}");
+    }
+}
+
 #[test]
 fn a_point_sealed_under_a_box_reads_exactly_zero() {
     let dir = tempfile::tempdir().unwrap();

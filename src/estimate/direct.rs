@@ -5,7 +5,11 @@
 //! query each. Emissive triangles are sampled: in rounds of [`ROUND`] samples, each round
 //! a Latin hypercube over (emitter by power and first area coordinate, second area
 //! coordinate), so both are stratified; a point's estimate is the mean of its rounds, its
-//! standard error their spread. The sky (`Scene::sky`) is sampled in the same rounds:
+//! standard error their spread. Where every emitter is uniform and there are few
+//! ([`CLOSED_FORM_EMITTERS`]), their unoccluded irradiance is computed in closed form
+//! ([`crate::geom::polygon`]) and the samples estimate only the share of it that is
+//! visible ([`VisibleShare`], a ratio estimator): a point that sees the emitters whole,
+//! or whose tangent plane cuts them, is then exact, and only penumbrae take many samples. The sky (`Scene::sky`) is sampled in the same rounds:
 //! [`ROUND`] cosine-distributed directions about the normal, on a Latin hypercube of the
 //! disc they are lifted from, each one occlusion ray; a direction above the horizon that
 //! nothing blocks adds π·L (the estimator of ∫ L·cosθ·V dω under the density cosθ/π).
@@ -19,7 +23,7 @@
 
 use super::partial::Shard;
 use crate::embree::TriangleScene;
-use crate::geom::{offset_off_surface, orthonormal_basis};
+use crate::geom::{offset_off_surface, orthonormal_basis, polygon};
 use crate::photon::PhotonRng;
 use crate::scene::{LightKind, Scene, Sky};
 use glam::{DVec3, Vec3};
@@ -66,6 +70,9 @@ struct Emitter {
     /// Unit geometric normal (from the winding).
     normal: Vec3,
     double_sided: bool,
+    /// Emitted radiance where it is the same over the whole triangle (no emissive
+    /// texture).
+    uniform: Option<Vec3>,
 }
 
 /// Emissive triangles with a power CDF.
@@ -74,6 +81,10 @@ struct AreaEmitters {
     /// Cumulative power weight (W, summed over RGB), ending at `total`.
     cdf: Vec<f64>,
     total: f64,
+    /// Every emitter is uniform and there are at most [`CLOSED_FORM_EMITTERS`]: the
+    /// unoccluded irradiance is computed in closed form at each point and the samples
+    /// estimate only the share of it that is visible.
+    closed_form: bool,
 }
 
 impl AreaEmitters {
@@ -86,21 +97,50 @@ impl AreaEmitters {
             if weight > 0.0 {
                 total += weight;
                 let (area, normal) = scene.triangle_area_normal(t);
+                let material = scene.material_of(t);
                 emitters.push(Emitter {
                     triangle: t,
                     corners: scene.triangle_vertices(t),
                     area,
                     normal,
-                    double_sided: scene.material_of(t).double_sided,
+                    double_sided: material.double_sided,
+                    uniform: material
+                        .emissive_texture
+                        .is_none()
+                        .then_some(material.emission),
                 });
                 cdf.push(total);
             }
         }
+        let closed_form =
+            emitters.len() <= CLOSED_FORM_EMITTERS && emitters.iter().all(|e| e.uniform.is_some());
         AreaEmitters {
             emitters,
             cdf,
             total,
+            closed_form,
         }
+    }
+
+    /// The irradiance at `p` (unit normal `n`) the emitters would give if nothing stood
+    /// between (W/m², RGB): Σ Le·∫cosθₓcosθᵧ/r² dA over each one's part above the tangent
+    /// plane, seen from its emitting side. Only for uniform emitters. A point within `lift`
+    /// (its offset off its surface) of an emitter's plane lies on it, where every cosθᵧ
+    /// is 0 (Lambert's formula would give π there instead, its limit from above).
+    fn unoccluded(&self, p: Vec3, n: Vec3, lift: f32) -> DVec3 {
+        let (p64, n64) = (p.as_dvec3(), n.as_dvec3());
+        self.emitters
+            .iter()
+            .filter(|e| {
+                let height = e.normal.dot(p - e.corners[0]);
+                height.abs() > lift && (e.double_sided || height > 0.0)
+            })
+            .map(|e| {
+                let corners = e.corners.map(Vec3::as_dvec3);
+                let factor = polygon::triangle_irradiance_factor(p64, n64, corners);
+                e.uniform.unwrap_or(Vec3::ZERO).as_dvec3() * factor
+            })
+            .sum()
     }
 
     fn is_empty(&self) -> bool {
@@ -132,6 +172,10 @@ struct Sampler<'a> {
     /// punctual lights are sampled in the rounds too instead of once.
     partial_coverage: bool,
 }
+
+/// At most this many emissive triangles are integrated in closed form at every point (a
+/// few hundred nanoseconds each); scenes with more sample them plainly.
+pub const CLOSED_FORM_EMITTERS: usize = 32;
 
 /// Shadow rays stop this much (relative) short of the light, so the emitter's own
 /// triangle never occludes it.
@@ -191,7 +235,8 @@ impl Sampler<'_> {
     }
 
     /// One round's mean irradiance at `p` (shadow rays from `origin`) from the emissive
-    /// triangles: `ROUND` samples on a Latin hypercube.
+    /// triangles, `ROUND` samples on a Latin hypercube: what is visible, and what the same
+    /// samples would give unoccluded.
     fn area_round(
         &self,
         p: Vec3,
@@ -199,9 +244,9 @@ impl Sampler<'_> {
         n: Vec3,
         rng: &mut PhotonRng,
         rays: &mut u64,
-    ) -> DVec3 {
+    ) -> (DVec3, DVec3) {
         let m = ROUND as usize;
-        let mut sum = DVec3::ZERO;
+        let (mut sum, mut unoccluded) = (DVec3::ZERO, DVec3::ZERO);
         for (j, column) in permutation(rng).into_iter().enumerate() {
             let u1 = (j as f64 + rng.uniform_f64()) / m as f64;
             let u2 = ((f32::from(column) + rng.uniform()) / m as f32).min(1.0 - f32::EPSILON);
@@ -229,17 +274,82 @@ impl Sampler<'_> {
             }
             *rays += 1;
             let tag = if self.partial_coverage { rng.bits() } else { 0 };
-            if !self.visible(origin, y, tag) {
-                continue;
-            }
             // Le·cos·cos/r² over the area density p_emitter / A_triangle.
             let weight = f64::from(cos_x * cos_y / r2) * f64::from(area) / probability;
             let emitted = self
                 .scene
                 .emission_at(emitter.triangle, su * (1.0 - u2), su * u2);
-            sum += emitted.as_dvec3() * weight;
+            let contribution = emitted.as_dvec3() * weight;
+            unoccluded += contribution;
+            if self.visible(origin, y, tag) {
+                sum += contribution;
+            }
         }
-        sum / m as f64
+        (sum / m as f64, unoccluded / m as f64)
+    }
+}
+
+/// Running sums over a point's rounds for the ratio estimator of the area lights: per
+/// round a (the samples' visible irradiance), b (what the same samples give unoccluded)
+/// and o (the rest: sky, sampled punctual lights). With the unoccluded irradiance C known
+/// in closed form, the estimate is C·Σa/Σb + ō: the samples estimate only the share of C
+/// that is visible, so a point that sees its emitters whole (or not at all) is exact
+/// whatever its samples, and only penumbrae are noisy. Its bias is O(1/rounds) of the
+/// visible share's variance; the standard error is the linearised one,
+/// √(Σ(α(aₖ − R·bₖ) + oₖ − ō)² / (K(K − 1))) with R = Σa/Σb and α = C/b̄.
+#[derive(Debug, Default)]
+struct VisibleShare {
+    rounds: f64,
+    a: DVec3,
+    b: DVec3,
+    o: DVec3,
+    aa: DVec3,
+    bb: DVec3,
+    ab: DVec3,
+    oo: DVec3,
+    ao: DVec3,
+    bo: DVec3,
+}
+
+impl VisibleShare {
+    fn add(&mut self, a: DVec3, b: DVec3, o: DVec3) {
+        self.rounds += 1.0;
+        self.a += a;
+        self.b += b;
+        self.o += o;
+        self.aa += a * a;
+        self.bb += b * b;
+        self.ab += a * b;
+        self.oo += o * o;
+        self.ao += a * o;
+        self.bo += b * o;
+    }
+
+    /// The estimate and its standard error given the closed-form unoccluded irradiance
+    /// `closed` (per channel). A channel whose samples all missed the emitters' visible
+    /// side (a sliver over the horizon) takes `closed` whole, with `closed` as its error.
+    fn estimate(&self, closed: DVec3) -> (DVec3, DVec3) {
+        let k = self.rounds;
+        let o_mean = self.o / k;
+        let mut mean = DVec3::ZERO;
+        let mut se = DVec3::ZERO;
+        for c in 0..3 {
+            let rest_squares = self.oo[c] - self.o[c] * o_mean[c];
+            let (share, squares, missed) = if self.b[c] > 0.0 {
+                let r = self.a[c] / self.b[c];
+                let alpha = closed[c] / (self.b[c] / k);
+                let share_squares = self.aa[c] - 2.0 * r * self.ab[c] + r * r * self.bb[c];
+                let cross = self.ao[c] - r * self.bo[c];
+                let squares = alpha * alpha * share_squares + rest_squares + 2.0 * alpha * cross;
+                (closed[c] * r, squares, 0.0)
+            } else {
+                (closed[c], rest_squares, closed[c])
+            };
+            mean[c] = share + o_mean[c];
+            let variance = (squares.max(0.0) / (k * (k - 1.0).max(1.0))).max(0.0);
+            se[c] = (variance + missed * missed).sqrt();
+        }
+        (mean, se)
     }
 }
 
@@ -355,32 +465,49 @@ pub fn direct_irradiance_of_shard(
             };
             let (mut mean, mut se, mut taken) = (DVec3::ZERO, DVec3::ZERO, 0u64);
             let sampled = !sampler.area.is_empty() || sampler.sky.is_some() || sampled_punctual;
+            let closed = (!sampler.area.is_empty() && sampler.area.closed_form)
+                .then(|| sampler.area.unoccluded(p, n, origin.distance(p)));
             if sampled && max_rounds > 0 {
                 let (mut sum, mut sum2) = (DVec3::ZERO, DVec3::ZERO);
+                let mut visible_share = VisibleShare::default();
                 let mut rounds = 0u32;
                 while rounds < max_rounds {
-                    let mut e = DVec3::ZERO;
+                    let (mut e, mut rest) = (DVec3::ZERO, DVec3::ZERO);
+                    let (mut visible, mut unoccluded) = (DVec3::ZERO, DVec3::ZERO);
                     if !sampler.area.is_empty() {
-                        e += sampler.area_round(p, origin, n, &mut rng, &mut rays);
+                        (visible, unoccluded) =
+                            sampler.area_round(p, origin, n, &mut rng, &mut rays);
+                        e += visible;
                     }
                     if let Some(sky) = &sampler.sky {
-                        e += sampler.sky_round(sky, origin, n, &mut rng, &mut rays);
+                        let l = sampler.sky_round(sky, origin, n, &mut rng, &mut rays);
+                        e += l;
+                        rest += l;
                     }
                     if sampled_punctual {
-                        e += sampler
+                        let l = sampler
                             .punctual(p, origin, n, rng.bits(), &mut rays)
                             .as_dvec3();
+                        e += l;
+                        rest += l;
                     }
                     sum += e;
                     sum2 += e * e;
+                    visible_share.add(visible, unoccluded, rest);
                     rounds += 1;
                     if rounds >= min_rounds {
-                        let k = f64::from(rounds);
-                        let m = sum / k;
-                        let variance =
-                            ((sum2 / k - m * m) * (k / (k - 1.0).max(1.0))).max(DVec3::ZERO);
+                        let (m, s) = match closed {
+                            Some(closed) => visible_share.estimate(closed),
+                            None => {
+                                let k = f64::from(rounds);
+                                let m = sum / k;
+                                let variance = ((sum2 / k - m * m) * (k / (k - 1.0).max(1.0)))
+                                    .max(DVec3::ZERO);
+                                (m, (variance / k).map(f64::sqrt))
+                            }
+                        };
                         mean = m;
-                        se = (variance / k).map(f64::sqrt);
+                        se = s;
                         if se.element_sum() <= AUTO_RELATIVE_ERROR * m.element_sum() {
                             break;
                         }

@@ -1,10 +1,12 @@
 //! Plain geometry every stage shares: boxes, the scene's bounding sphere, the scale-aware
-//! offsets that keep rays off the surface they leave, and the ray–disc crossing kernel.
+//! offsets that keep rays off the surface they leave, the ray–disc crossing kernel, and the
+//! closed-form irradiance of a uniformly emitting triangle.
 //!
 //! No dependencies beyond glam, no knowledge of scenes, photons or Embree: this module sits
 //! at the bottom so that every layer above can call the same functions.
 
 pub mod disc;
+pub mod polygon;
 
 pub use disc::Disc;
 
