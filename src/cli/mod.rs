@@ -384,7 +384,7 @@ struct RenderFlags {
     at_pixels: bool,
     /// With --at-pixels: a disc at every N-th sample along each axis only, the light that
     /// has bounced interpolated between them where they lie on the sample's surface and
-    /// within half their disc radius (others get their own disc, in a second pass on the
+    /// within their disc radius (others get their own disc, in a second pass on the
     /// same photons); the direct light at every sample. N² times fewer discs on smooth
     /// surfaces. 1: a disc at every sample. Not with --shard or --target-error
     #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=16))]

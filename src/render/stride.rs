@@ -7,8 +7,9 @@
 //! them, and only where that cannot blur what DETP resolved: the anchors must lie on the
 //! sample's surface (normals within [`NORMAL_COS`], off its tangent plane by at most
 //! [`PLANE_SLOPE`] of their distance — creases, edges and steps fail this) and, once their
-//! discs are known, within half the radius each anchor's own data chose
-//! ([`Between::within_discs`]). A sample that fails either gets its own disc. The direct
+//! discs are known, within the radius each anchor's own data chose
+//! ([`Between::within_discs`]): the sample lies inside every anchor's disc, whose value
+//! is already that disc's average. A sample that fails either gets its own disc. The direct
 //! light, which holds the sharp shadows, is computed at every sample.
 //!
 //! This module only decides which samples get discs and how the others are weighted, and
@@ -22,8 +23,10 @@ pub const NORMAL_COS: f32 = 0.98;
 /// Anchors may lie off the sample's tangent plane by at most this share of their
 /// distance from it (≈ 5.7°): a curved surface's chord passes, a step or a crease fails.
 pub const PLANE_SLOPE: f32 = 0.1;
-/// An anchor may lie at most this share of its chosen disc radius from the sample.
-pub const DISC_SHARE: f32 = 0.5;
+/// An anchor may lie at most this share of its chosen disc radius from the sample: 1, the
+/// sample inside the anchor's disc. Half, before, sent a fifth of a stride-3 picture to a
+/// second pass for no accuracy (docs/rendering.md, "A disc every N-th pixel").
+pub const DISC_SHARE: f32 = 1.0;
 
 /// A sample between anchors: up to four of them (points of the run), with bilinear
 /// weights that add up to 1 (the unused ones 0).
@@ -226,13 +229,13 @@ mod tests {
     }
 
     #[test]
-    fn anchors_beyond_half_their_disc_fail() {
+    fn anchors_beyond_their_disc_fail() {
         let n = 7;
         let (points, of_sample) = step_grid(n, n, 0.0);
         let found = plan(&points, &of_sample, n, n, 3, |x, y| y * n + x);
         // Anchors up to √8 cm away on the diagonal from the middle samples.
-        let wide = vec![0.06f32; points.len()];
-        let narrow = vec![0.03f32; points.len()];
+        let wide = vec![0.03f32; points.len()];
+        let narrow = vec![0.02f32; points.len()];
         assert!(found.between.iter().all(|b| b.within_discs(&points, &wide)));
         assert!(found
             .between
