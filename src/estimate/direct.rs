@@ -9,7 +9,8 @@
 //! ([`CLOSED_FORM_EMITTERS`]), their unoccluded irradiance is computed in closed form
 //! ([`crate::geom::polygon`]) and the samples estimate only the share of it that is
 //! visible ([`VisibleShare`], a ratio estimator): a point that sees the emitters whole,
-//! or whose tangent plane cuts them, is then exact, and only penumbrae take many samples. The sky (`Scene::sky`) is sampled in the same rounds:
+//! or whose tangent plane cuts them, is then exact, and only penumbrae take many samples.
+//! The sky (`Scene::sky`) is sampled in the same rounds:
 //! [`ROUND`] cosine-distributed directions about the normal, on a Latin hypercube of the
 //! disc they are lifted from, each one occlusion ray; a direction above the horizon that
 //! nothing blocks adds π·L (the estimator of ∫ L·cosθ·V dω under the density cosθ/π).
@@ -18,8 +19,9 @@
 //! many samples.
 //!
 //! Randomness is keyed by (seed, point index): the result does not depend on the thread
-//! count. This module uses the scene model, the triangle BVH and `geom`'s surface offset;
-//! it shares nothing with the photon tracer or the DETP methods.
+//! count. This module uses the scene model, the triangle BVH and `geom` (the surface
+//! offset, the closed-form triangle irradiance); it shares nothing with the photon tracer
+//! or the DETP methods.
 
 use super::partial::Shard;
 use crate::embree::TriangleScene;
