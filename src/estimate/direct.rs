@@ -8,7 +8,7 @@
 //! standard error their spread. Where every emitter is uniform and there are few
 //! ([`CLOSED_FORM_EMITTERS`]), their unoccluded irradiance is computed in closed form
 //! ([`crate::geom::polygon`]) and the samples estimate only the share of it that is
-//! visible ([`VisibleShare`], a ratio estimator): a point that sees the emitters whole,
+//! visible (`VisibleShare`, a ratio estimator): a point that sees the emitters whole,
 //! or whose tangent plane cuts them, is then exact, and only penumbrae take many samples.
 //! The sky (`Scene::sky`) is sampled in the same rounds:
 //! [`ROUND`] cosine-distributed directions about the normal, on a Latin hypercube of the
