@@ -214,24 +214,18 @@ fn rectangle_from_foot(x0: f64, x1: f64, z0: f64, z1: f64, h: f64) -> f64 {
     f(x1, z1) - f(x0, z1) - f(x1, z0) + f(x0, z0)
 }
 
-#[test]
-fn a_lamp_half_hidden_by_a_blocker_gives_the_visible_parts_configuration_factor() {
-    // A lamp [−s, s]² at height h, a black sheet at h/2 over x < 0: from a floor point at
-    // (px, 0, 0) the sheet hides exactly the lamp's x < −px, so the direct light is the
-    // configuration factor of the rectangle [−px, s] × [−s, s]. The samples estimate the
-    // visible share of the closed-form unoccluded light: nonzero error here (a penumbra),
-    // none where the lamp is seen whole.
-    let dir = tempfile::tempdir().unwrap();
-    let (h, half) = (0.8f32, 0.3f32);
-    let le = 4.0f32;
-    let mut sheet = square("sheet", 0.5 * h, 4.0, 0, -1.0);
+/// A lamp [−s, s]² (s = 0.3 m) at height 0.8 m, Le = 4, over a black floor, and a black
+/// sheet at half that height over x < 0: from a floor point at (pₓ, 0, p_z) the sheet
+/// hides exactly the lamp's x < −pₓ.
+fn half_lamp_scene(dir: &std::path::Path) -> (Scene, detp::embree::TriangleScene) {
+    let mut sheet = square("sheet", 0.5 * LAMP_HEIGHT, 4.0, 0, -1.0);
     for p in &mut sheet.positions {
         p.x -= 2.0;
     }
     let doc = GltfDocument {
         meshes: vec![
             square("floor", 0.0, 6.0, 0, 1.0),
-            square("lamp", h, 2.0 * half, 1, -1.0),
+            square("lamp", LAMP_HEIGHT, 2.0 * LAMP_HALF, 1, -1.0),
             sheet,
         ],
         materials: vec![
@@ -242,15 +236,38 @@ fn a_lamp_half_hidden_by_a_blocker_gives_the_visible_parts_configuration_factor(
             MaterialData {
                 name: "lamp".into(),
                 base_color: Vec3::ZERO,
-                emission: Vec3::splat(le),
+                emission: Vec3::splat(LAMP_LE),
                 ..MaterialData::default()
             },
         ],
         ..GltfDocument::default()
     };
-    let path = write(dir.path(), "half-lamp.glb", &doc);
-    let scene = load_scene(&path);
+    let scene = load_scene(&write(dir, "half-lamp.glb", &doc));
     let bvh = bvh(&scene);
+    (scene, bvh)
+}
+
+const LAMP_HEIGHT: f32 = 0.8;
+const LAMP_HALF: f32 = 0.3;
+const LAMP_LE: f32 = 4.0;
+
+/// The direct irradiance at (pₓ, 0, p_z) of [`half_lamp_scene`]: the configuration factor
+/// of the lamp's visible part, x ∈ [max(−s, −pₓ), s].
+fn half_lamp_truth(px: f64, pz: f64) -> f64 {
+    let (s, h) = (f64::from(LAMP_HALF), f64::from(LAMP_HEIGHT));
+    let low = (-2.0 * px).max(-s - px);
+    if s - px <= low {
+        return 0.0;
+    }
+    f64::from(LAMP_LE) * rectangle_from_foot(low, s - px, -s - pz, s - pz, h)
+}
+
+#[test]
+fn a_lamp_half_hidden_by_a_blocker_gives_the_visible_parts_configuration_factor() {
+    // The samples estimate the visible share of the closed-form unoccluded light: nonzero
+    // error in the penumbra, and the visible part's configuration factor within it.
+    let dir = tempfile::tempdir().unwrap();
+    let (scene, bvh) = half_lamp_scene(dir.path());
     let xs = [0.0f32, 0.1, 0.2];
     let at: Vec<(Vec3, Vec3)> = xs
         .iter()
@@ -266,11 +283,11 @@ fn a_lamp_half_hidden_by_a_blocker_gives_the_visible_parts_configuration_factor(
         5,
         &|_| {},
     );
-    let (s, hh) = (f64::from(half), f64::from(h));
     for (i, &x) in xs.iter().enumerate() {
-        let px = f64::from(x);
-        let want = f64::from(le) * rectangle_from_foot(-2.0 * px, s - px, -s, s, hh);
-        let whole = f64::from(le) * rectangle_from_foot(-s - px, s - px, -s, s, hh);
+        let want = half_lamp_truth(f64::from(x), 0.0);
+        let (s, px) = (f64::from(LAMP_HALF), f64::from(x));
+        let whole = f64::from(LAMP_LE)
+            * rectangle_from_foot(-s - px, s - px, -s, s, f64::from(LAMP_HEIGHT));
         let (e, se) = (
             luminance(direct.irradiance[i]),
             luminance(direct.standard_error[i]),
@@ -281,10 +298,58 @@ fn a_lamp_half_hidden_by_a_blocker_gives_the_visible_parts_configuration_factor(
             (e - want).abs() <= 4.0 * se,
             "x = {x}: {e} ± {se} against {want}"
         );
-        // Half a lamp hidden is the hardest case for the samples (a visible share of ½);
-        // the 1 024 samples `auto` takes at most leave about 1.5 %.
-        assert!(se <= 0.03 * want, "x = {x}: se {se} of {want}");
+        // Half a lamp hidden is the hardest case for the samples (a visible share of ½):
+        // the 1 024 samples `auto` takes at most leave the share's binomial error,
+        // √(¼/1024) of the whole lamp, 3.1 % of the half.
+        assert!(se <= 0.035 * want, "x = {x}: se {se} of {want}");
     }
+}
+
+#[test]
+fn the_direct_lights_error_bars_cover_a_penumbra_swept_point_by_point() {
+    // 40 floor points across the sheet's shadow on the lamp, from wholly hidden through
+    // slivers hidden or seen to wholly lit, at 10 seeds: the stated standard error must
+    // cover the error against the configuration factor (a stratified round's spread can
+    // all but vanish at an edge, and n samples that all agree miss what they cannot see).
+    let dir = tempfile::tempdir().unwrap();
+    let (scene, bvh) = half_lamp_scene(dir.path());
+    let xs: Vec<f32> = (0..40).map(|i| -0.35 + 0.7 * i as f32 / 39.0).collect();
+    let at: Vec<(Vec3, Vec3)> = xs
+        .iter()
+        .map(|&x| (Vec3::new(x, 0.0, 0.05), Vec3::Y))
+        .collect();
+    let pts = points_at(&scene, &at);
+    let (mut within, mut worst) = (0, 0.0f64);
+    for seed in 0..10u64 {
+        let direct = direct_irradiance(
+            &scene,
+            &bvh,
+            &pts.positions,
+            &pts.normals,
+            DirectSamples::Auto,
+            seed,
+            &|_| {},
+        );
+        for (i, &x) in xs.iter().enumerate() {
+            let want = half_lamp_truth(f64::from(x), 0.05);
+            let (e, se) = (
+                luminance(direct.irradiance[i]),
+                luminance(direct.standard_error[i]),
+            );
+            let z = if se > 0.0 {
+                (e - want).abs() / se
+            } else if e == want {
+                0.0
+            } else {
+                f64::INFINITY
+            };
+            within += usize::from(z <= 2.0);
+            worst = worst.max(z);
+        }
+    }
+    let share = within as f64 / (10 * xs.len()) as f64;
+    assert!(share >= 0.95, "{:.1} % within 2 se", 100.0 * share);
+    assert!(worst < 4.0, "largest |error| / se {worst}");
 }
 
 #[test]

@@ -298,10 +298,15 @@ impl Sampler<'_> {
 /// that is visible, so a point that sees its emitters whole (or not at all) is exact
 /// whatever its samples, and only penumbrae are noisy. Its bias is O(1/rounds) of the
 /// visible share's variance; the standard error is the linearised one,
-/// √(Σ(α(aₖ − R·bₖ) + oₖ − ō)² / (K(K − 1))) with R = Σa/Σb and α = C/b̄.
+/// √(Σ(α(aₖ − R·bₖ) + oₖ − ō)² / (K(K − 1))) with R = Σa/Σb and α = C/b̄, floored (see
+/// [`VisibleShare::estimate`]): where every sample agreed (all visible, or all hidden) it
+/// is 0, yet a sliver hidden (or visible) that n samples all missed can hold about 1/n
+/// of C.
 #[derive(Debug, Default)]
 struct VisibleShare {
     rounds: f64,
+    /// Samples that reached the emitters' visible side (each cast a shadow ray).
+    samples: f64,
     a: DVec3,
     b: DVec3,
     o: DVec3,
@@ -314,8 +319,9 @@ struct VisibleShare {
 }
 
 impl VisibleShare {
-    fn add(&mut self, a: DVec3, b: DVec3, o: DVec3) {
+    fn add(&mut self, a: DVec3, b: DVec3, o: DVec3, samples: u64) {
         self.rounds += 1.0;
+        self.samples += samples as f64;
         self.a += a;
         self.b += b;
         self.o += o;
@@ -328,28 +334,37 @@ impl VisibleShare {
     }
 
     /// The estimate and its standard error given the closed-form unoccluded irradiance
-    /// `closed` (per channel). A channel whose samples all missed the emitters' visible
+    /// `closed` (per channel). The share's error is never taken below its binomial error
+    /// over the samples, √(R(1 − R)/n) (the rounds' strata can make their spread all but
+    /// vanish at a shadow's edge: one visible sample in every round), nor, where every
+    /// sample agreed, below 1/n. A channel whose samples all missed the emitters' visible
     /// side (a sliver over the horizon) takes `closed` whole, with `closed` as its error.
     fn estimate(&self, closed: DVec3) -> (DVec3, DVec3) {
         let k = self.rounds;
+        let pairs = k * (k - 1.0).max(1.0);
         let o_mean = self.o / k;
         let mut mean = DVec3::ZERO;
         let mut se = DVec3::ZERO;
         for c in 0..3 {
-            let rest_squares = self.oo[c] - self.o[c] * o_mean[c];
-            let (share, squares, missed) = if self.b[c] > 0.0 {
-                let r = self.a[c] / self.b[c];
-                let alpha = closed[c] / (self.b[c] / k);
-                let share_squares = self.aa[c] - 2.0 * r * self.ab[c] + r * r * self.bb[c];
-                let cross = self.ao[c] - r * self.bo[c];
-                let squares = alpha * alpha * share_squares + rest_squares + 2.0 * alpha * cross;
-                (closed[c] * r, squares, 0.0)
+            let rest = (self.oo[c] - self.o[c] * o_mean[c]).max(0.0) / pairs;
+            if self.b[c] <= 0.0 {
+                mean[c] = closed[c] + o_mean[c];
+                se[c] = (rest + closed[c] * closed[c]).sqrt();
+                continue;
+            }
+            let r = self.a[c] / self.b[c];
+            let alpha = closed[c] / (self.b[c] / k);
+            let spread = self.aa[c] - 2.0 * r * self.ab[c] + r * r * self.bb[c];
+            let agreed = self.a[c] == self.b[c] || self.a[c] == 0.0;
+            let floor = if agreed {
+                1.0 / self.samples
             } else {
-                (closed[c], rest_squares, closed[c])
+                (r * (1.0 - r) / self.samples).max(0.0).sqrt()
             };
-            mean[c] = share + o_mean[c];
-            let variance = (squares.max(0.0) / (k * (k - 1.0).max(1.0))).max(0.0);
-            se[c] = (variance + missed * missed).sqrt();
+            let share = (alpha * alpha * spread.max(0.0) / pairs).max((closed[c] * floor).powi(2));
+            let cross = 2.0 * alpha * (self.ao[c] - r * self.bo[c]) / pairs;
+            mean[c] = closed[c] * r + o_mean[c];
+            se[c] = (share + rest + cross).max(0.0).sqrt();
         }
         (mean, se)
     }
@@ -476,11 +491,13 @@ pub fn direct_irradiance_of_shard(
                 while rounds < max_rounds {
                     let (mut e, mut rest) = (DVec3::ZERO, DVec3::ZERO);
                     let (mut visible, mut unoccluded) = (DVec3::ZERO, DVec3::ZERO);
+                    let cast_before = rays;
                     if !sampler.area.is_empty() {
                         (visible, unoccluded) =
                             sampler.area_round(p, origin, n, &mut rng, &mut rays);
                         e += visible;
                     }
+                    let area_rays = rays - cast_before;
                     if let Some(sky) = &sampler.sky {
                         let l = sampler.sky_round(sky, origin, n, &mut rng, &mut rays);
                         e += l;
@@ -495,7 +512,7 @@ pub fn direct_irradiance_of_shard(
                     }
                     sum += e;
                     sum2 += e * e;
-                    visible_share.add(visible, unoccluded, rest);
+                    visible_share.add(visible, unoccluded, rest, area_rays);
                     rounds += 1;
                     if rounds >= min_rounds {
                         let (m, s) = match closed {
