@@ -144,6 +144,30 @@ fn corner_rectangle(a: f64, b: f64, h: f64) -> f64 {
         + y / (1.0 + y * y).sqrt() * (x / (1.0 + y * y).sqrt()).atan())
 }
 
+/// Direct light by `auto` shadow rays at floor points (x, 0, z) facing up, at `seed`.
+fn floor_direct(
+    scene: &Scene,
+    bvh: &detp::embree::TriangleScene,
+    xs: &[f32],
+    z: f32,
+    seed: u64,
+) -> detp::estimate::direct::DirectLight {
+    let at: Vec<(Vec3, Vec3)> = xs
+        .iter()
+        .map(|&x| (Vec3::new(x, 0.0, z), Vec3::Y))
+        .collect();
+    let pts = points_at(scene, &at);
+    direct_irradiance(
+        scene,
+        bvh,
+        &pts.positions,
+        &pts.normals,
+        DirectSamples::Auto,
+        seed,
+        &|_| {},
+    )
+}
+
 #[test]
 fn direct_light_from_an_emissive_rectangle_matches_the_configuration_factor() {
     let dir = tempfile::tempdir().unwrap();
@@ -169,31 +193,10 @@ fn direct_light_from_an_emissive_rectangle_matches_the_configuration_factor() {
     let scene = load_scene(&path);
     let bvh = bvh(&scene);
     let xs = [0.0f32, 0.15, 0.3, 0.45, 0.9, 1.5];
-    let at: Vec<(Vec3, Vec3)> = xs
-        .iter()
-        .map(|&x| (Vec3::new(x, 0.0, 0.1), Vec3::Y))
-        .collect();
-    let pts = points_at(&scene, &at);
-    let direct = direct_irradiance(
-        &scene,
-        &bvh,
-        &pts.positions,
-        &pts.normals,
-        DirectSamples::Auto,
-        3,
-        &|_| {},
-    );
+    let direct = floor_direct(&scene, &bvh, &xs, 0.1, 3);
     for (i, &x) in xs.iter().enumerate() {
-        // The rectangle [−s, s]² split at the point's foot into four corner rectangles
-        // (signed where the foot lies outside).
         let (px, pz, s, hh) = (f64::from(x), 0.1, f64::from(half), f64::from(h));
-        let part =
-            |u: f64, v: f64| u.signum() * v.signum() * corner_rectangle(u.abs(), v.abs(), hh);
-        let integral = part(s - px, s - pz)
-            + part(s + px, s - pz)
-            + part(s - px, s + pz)
-            + part(s + px, s + pz);
-        let want = f64::from(le) * integral;
+        let want = f64::from(le) * rectangle_from_foot(-s - px, s - px, -s - pz, s - pz, hh);
         let (e, se) = (
             luminance(direct.irradiance[i]),
             luminance(direct.standard_error[i]),
@@ -269,20 +272,7 @@ fn a_lamp_half_hidden_by_a_blocker_gives_the_visible_parts_configuration_factor(
     let dir = tempfile::tempdir().unwrap();
     let (scene, bvh) = half_lamp_scene(dir.path());
     let xs = [0.0f32, 0.1, 0.2];
-    let at: Vec<(Vec3, Vec3)> = xs
-        .iter()
-        .map(|&x| (Vec3::new(x, 0.0, 0.0), Vec3::Y))
-        .collect();
-    let pts = points_at(&scene, &at);
-    let direct = direct_irradiance(
-        &scene,
-        &bvh,
-        &pts.positions,
-        &pts.normals,
-        DirectSamples::Auto,
-        5,
-        &|_| {},
-    );
+    let direct = floor_direct(&scene, &bvh, &xs, 0.0, 5);
     for (i, &x) in xs.iter().enumerate() {
         let want = half_lamp_truth(f64::from(x), 0.0);
         let (s, px) = (f64::from(LAMP_HALF), f64::from(x));
@@ -314,22 +304,9 @@ fn the_direct_lights_error_bars_cover_a_penumbra_swept_point_by_point() {
     let dir = tempfile::tempdir().unwrap();
     let (scene, bvh) = half_lamp_scene(dir.path());
     let xs: Vec<f32> = (0..40).map(|i| -0.35 + 0.7 * i as f32 / 39.0).collect();
-    let at: Vec<(Vec3, Vec3)> = xs
-        .iter()
-        .map(|&x| (Vec3::new(x, 0.0, 0.05), Vec3::Y))
-        .collect();
-    let pts = points_at(&scene, &at);
     let (mut within, mut worst) = (0, 0.0f64);
     for seed in 0..10u64 {
-        let direct = direct_irradiance(
-            &scene,
-            &bvh,
-            &pts.positions,
-            &pts.normals,
-            DirectSamples::Auto,
-            seed,
-            &|_| {},
-        );
+        let direct = floor_direct(&scene, &bvh, &xs, 0.05, seed);
         for (i, &x) in xs.iter().enumerate() {
             let want = half_lamp_truth(f64::from(x), 0.05);
             let (e, se) = (

@@ -300,6 +300,18 @@ fn sun_plane_scene(dir: &Path) -> String {
     sun_scene(dir, "sun.gltf", Vec::new(), Vec3::NEG_Y)
 }
 
+/// A 3 W/m² sun shining along `direction`.
+fn sun(direction: Vec3) -> PunctualLight {
+    PunctualLight {
+        name: "sun".into(),
+        kind: LightData::Directional,
+        color: Vec3::ONE,
+        intensity: 3.0,
+        position: Vec3::ZERO,
+        direction,
+    }
+}
+
 /// The 1 m grey ground with `more` meshes (of its material), under a 3 W/m² sun shining
 /// along `direction`, seen by an orthographic camera from above.
 fn sun_scene(dir: &Path, file: &str, more: Vec<MeshData>, direction: Vec3) -> String {
@@ -308,14 +320,7 @@ fn sun_scene(dir: &Path, file: &str, more: Vec<MeshData>, direction: Vec3) -> St
     let doc = GltfDocument {
         meshes,
         materials: vec![material("grey", 0.5)],
-        lights: vec![PunctualLight {
-            name: "sun".into(),
-            kind: LightData::Directional,
-            color: Vec3::ONE,
-            intensity: 3.0,
-            position: Vec3::ZERO,
-            direction,
-        }],
+        lights: vec![sun(direction)],
         cameras: vec![camera_above("top", true)],
         ..GltfDocument::default()
     };
@@ -334,14 +339,7 @@ fn hit_points_are_where_the_pixels_rays_meet_the_surface() {
             double_sided: true,
             ..material("grey", 0.5)
         }],
-        lights: vec![PunctualLight {
-            name: "sun".into(),
-            kind: LightData::Directional,
-            color: Vec3::ONE,
-            intensity: 3.0,
-            position: Vec3::ZERO,
-            direction: Vec3::NEG_Y,
-        }],
+        lights: vec![sun(Vec3::NEG_Y)],
         cameras: vec![camera_above("top", true), camera_below("bottom")],
         ..GltfDocument::default()
     };

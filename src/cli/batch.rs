@@ -264,21 +264,14 @@ fn command_line(job: &Job, folder: &Path) -> Result<Vec<String>, String> {
     }
     match job.command.as_str() {
         "render" => {
-            let exr: Vec<&String> = outputs
-                .iter()
-                .copied()
-                .filter(|o| o.ends_with(".exr"))
-                .collect();
-            let png: Vec<&String> = outputs
-                .iter()
-                .copied()
-                .filter(|o| o.ends_with(".png"))
-                .collect();
-            let csv: Vec<&String> = outputs
-                .iter()
-                .copied()
-                .filter(|o| o.ends_with(".csv"))
-                .collect();
+            let ending = |ext: &str| -> Vec<&String> {
+                outputs
+                    .iter()
+                    .copied()
+                    .filter(|o| o.ends_with(ext))
+                    .collect()
+            };
+            let (exr, png, csv) = (ending(".exr"), ending(".png"), ending(".csv"));
             if exr.len() != 1
                 || png.len() > 1
                 || csv.len() > 1

@@ -322,24 +322,27 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
         );
     }
     phases.lap("primary_rays_seconds");
-    if let Some(path) = &args.hit_points {
-        write_hit_points(path, &render::hit_points(mesh, &hits).0)?;
+    // The visible points, once: the discs at pixels and the --hit-points file share them.
+    let visible_points =
+        (args.at_pixels || args.hit_points.is_some()).then(|| render::hit_points(mesh, &hits));
+    if let (Some(path), Some((points, _))) = (&args.hit_points, &visible_points) {
+        write_hit_points(path, points)?;
     }
 
-    let (radiance, estimate, points) = if args.at_pixels && args.pixel_stride > 1 {
-        let (points, of_sample) = render::hit_points(mesh, &hits);
-        let (e, irradiance) = strided(&scene, bvh, &points, &of_sample, &view, args, &mut phases)?;
+    let (radiance, estimate, points) = if let (true, Some((points, of_sample))) =
+        (args.at_pixels && args.pixel_stride > 1, &visible_points)
+    {
+        let (e, irradiance) = strided(&scene, bvh, points, of_sample, &view, args, &mut phases)?;
         (
-            render::radiance_at_hits(mesh, &hits, &of_sample, &irradiance),
+            render::radiance_at_hits(mesh, &hits, of_sample, &irradiance),
             e,
             points.len(),
         )
-    } else if args.at_pixels {
-        let (points, of_pixel) = render::hit_points(mesh, &hits);
+    } else if let (true, Some((points, of_pixel))) = (args.at_pixels, &visible_points) {
         let e = match estimate(
             &scene,
             bvh,
-            &points,
+            points,
             &args.estimation,
             &mut phases,
             &args.sharding,
@@ -352,7 +355,7 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
             }
         };
         (
-            render::radiance_at_hits(mesh, &hits, &of_pixel, &e.irradiance),
+            render::radiance_at_hits(mesh, &hits, of_pixel, &e.irradiance),
             e,
             points.len(),
         )
