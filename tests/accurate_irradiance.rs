@@ -151,6 +151,7 @@ fn floor_direct(
     xs: &[f32],
     z: f32,
     seed: u64,
+    samples: DirectSamples,
 ) -> detp::estimate::direct::DirectLight {
     let at: Vec<(Vec3, Vec3)> = xs
         .iter()
@@ -162,7 +163,7 @@ fn floor_direct(
         bvh,
         &pts.positions,
         &pts.normals,
-        DirectSamples::Auto,
+        samples,
         seed,
         &|_| {},
     )
@@ -193,7 +194,7 @@ fn direct_light_from_an_emissive_rectangle_matches_the_configuration_factor() {
     let scene = load_scene(&path);
     let bvh = bvh(&scene);
     let xs = [0.0f32, 0.15, 0.3, 0.45, 0.9, 1.5];
-    let direct = floor_direct(&scene, &bvh, &xs, 0.1, 3);
+    let direct = floor_direct(&scene, &bvh, &xs, 0.1, 3, DirectSamples::Auto);
     for (i, &x) in xs.iter().enumerate() {
         let (px, pz, s, hh) = (f64::from(x), 0.1, f64::from(half), f64::from(h));
         let want = f64::from(le) * rectangle_from_foot(-s - px, s - px, -s - pz, s - pz, hh);
@@ -272,7 +273,7 @@ fn a_lamp_half_hidden_by_a_blocker_gives_the_visible_parts_configuration_factor(
     let dir = tempfile::tempdir().unwrap();
     let (scene, bvh) = half_lamp_scene(dir.path());
     let xs = [0.0f32, 0.1, 0.2];
-    let direct = floor_direct(&scene, &bvh, &xs, 0.0, 5);
+    let direct = floor_direct(&scene, &bvh, &xs, 0.0, 5, DirectSamples::Auto);
     for (i, &x) in xs.iter().enumerate() {
         let want = half_lamp_truth(f64::from(x), 0.0);
         let (s, px) = (f64::from(LAMP_HALF), f64::from(x));
@@ -303,10 +304,36 @@ fn the_direct_lights_error_bars_cover_a_penumbra_swept_point_by_point() {
     // all but vanish at an edge, and n samples that all agree miss what they cannot see).
     let dir = tempfile::tempdir().unwrap();
     let (scene, bvh) = half_lamp_scene(dir.path());
+    let sweep = penumbra_sweep(&scene, &bvh, DirectSamples::Auto);
+    assert!(
+        sweep.covered >= 0.95,
+        "{:.1} % within 2 se",
+        100.0 * sweep.covered
+    );
+    assert!(sweep.worst < 4.0, "largest |error| / se {}", sweep.worst);
+}
+
+/// The penumbra sweep's outcome: the share of its points within 2 se of the
+/// configuration factor, the largest |error| / se and the area samples taken.
+struct Sweep {
+    covered: f64,
+    worst: f64,
+    samples: u64,
+}
+
+/// 40 floor points across the sheet's shadow on the lamp, from wholly hidden through
+/// slivers hidden or seen to wholly lit, at 10 seeds, against the configuration factor of
+/// the lamp's visible part.
+fn penumbra_sweep(
+    scene: &Scene,
+    bvh: &detp::embree::TriangleScene,
+    samples: DirectSamples,
+) -> Sweep {
     let xs: Vec<f32> = (0..40).map(|i| -0.35 + 0.7 * i as f32 / 39.0).collect();
-    let (mut within, mut worst) = (0, 0.0f64);
+    let (mut within, mut worst, mut taken) = (0, 0.0f64, 0);
     for seed in 0..10u64 {
-        let direct = floor_direct(&scene, &bvh, &xs, 0.05, seed);
+        let direct = floor_direct(scene, bvh, &xs, 0.05, seed, samples);
+        taken += direct.area_samples;
         for (i, &x) in xs.iter().enumerate() {
             let want = half_lamp_truth(f64::from(x), 0.05);
             let (e, se) = (
@@ -324,9 +351,51 @@ fn the_direct_lights_error_bars_cover_a_penumbra_swept_point_by_point() {
             worst = worst.max(z);
         }
     }
-    let share = within as f64 / (10 * xs.len()) as f64;
-    assert!(share >= 0.95, "{:.1} % within 2 se", 100.0 * share);
-    assert!(worst < 4.0, "largest |error| / se {worst}");
+    Sweep {
+        covered: within as f64 / (10 * xs.len()) as f64,
+        worst,
+        samples: taken,
+    }
+}
+
+#[test]
+fn direct_light_to_a_looser_target_stops_there_and_its_error_bars_still_cover() {
+    // The interpolated samples of a strided picture take their direct light to 2 %: the
+    // same penumbra sweep must stop sooner than at the 0.5 % default, and its error bars
+    // must cover as well (the points that stop earlier are the ones whose se is
+    // estimated from fewer rounds).
+    let dir = tempfile::tempdir().unwrap();
+    let (scene, bvh) = half_lamp_scene(dir.path());
+    let (loose, tight) = (
+        penumbra_sweep(&scene, &bvh, DirectSamples::Within(0.02)),
+        penumbra_sweep(&scene, &bvh, DirectSamples::Auto),
+    );
+    assert!(
+        loose.covered >= 0.95,
+        "{:.1} % within 2 se",
+        100.0 * loose.covered
+    );
+    assert!(loose.worst < 4.0, "largest |error| / se {}", loose.worst);
+    assert!(
+        loose.samples < tight.samples,
+        "{} samples to 2 %, {} to 0.5 %",
+        loose.samples,
+        tight.samples
+    );
+    // A point that sees the lamp whole is exact either way, and the floor C/n lets the
+    // looser target stop once n ≥ 50 (7 rounds), where 0.5 % takes n ≥ 200.
+    let want = half_lamp_truth(0.35, 0.05);
+    let taken = |samples| {
+        let direct = floor_direct(&scene, &bvh, &[0.35], 0.05, 1, samples);
+        let e = luminance(direct.irradiance[0]);
+        assert!((e - want).abs() <= 1e-6 * want, "{e} against {want}");
+        direct.area_samples
+    };
+    let (loose, tight) = (
+        taken(DirectSamples::Within(0.02)),
+        taken(DirectSamples::Auto),
+    );
+    assert!(loose <= 56 && tight >= 200, "{loose} and {tight} samples");
 }
 
 #[test]

@@ -811,8 +811,9 @@ fn a_strided_picture_is_the_per_pixel_one_with_a_fraction_of_the_discs() {
     assert_eq!(discs + between, points);
     assert!(between * 3 > points, "{between} of {points} interpolated");
     // The same photons reach both pictures; what differs is the interpolation of the
-    // bounced light between anchors and the direct light's own samples (0.5 %), against
-    // which each picture's noise at 3·10⁵ photons is some 20 %.
+    // bounced light between anchors and the direct light's own samples (to 0.5 % at the
+    // discs, 2 % between them), against which each picture's noise at 3·10⁵ photons is
+    // some 20 %.
     let sum = |image: &exr_reader::ExrImage, p: usize| rgb(image, p).iter().sum::<f32>() as f64;
     let pixels = every.channels["R"].len();
     let (mut squared_difference, mut squared) = (0.0, 0.0);

@@ -5,7 +5,7 @@ use super::commands::{build_bvh, load_scene};
 use super::irradiance::{coordinate, estimate, write_part_stats, write_stats, Estimated, Sharding};
 use super::{check_memory, Failure};
 use detp::detp::points::Points;
-use detp::estimate::direct::direct_irradiance;
+use detp::estimate::direct::{direct_irradiance, DirectSamples};
 use detp::estimate::{DirectMode, Estimate, Options, PhaseClock, Progress};
 use detp::output::image::{self, Precision};
 use detp::render::{self, stride, View, VisibleVertices};
@@ -178,7 +178,7 @@ fn strided(
                 bvh,
                 &at.positions,
                 &at.normals,
-                options.direct_samples,
+                between_direct_samples(options.direct_samples),
                 options.seed ^ BETWEEN_SEED,
                 &|n| bars.report(Progress::Advance(n)),
             );
@@ -241,6 +241,23 @@ impl PointValues {
             self.bounced[p] = e.irradiance[j] - direct;
             self.disc_radius[p] = e.disc_radius[j];
         }
+    }
+}
+
+/// Relative standard error the direct light of the interpolated samples is taken to, with
+/// `--direct-samples auto`: their bounced light is interpolated, a few per cent from the
+/// truth, so the discs' 0.5 % would spend most of a strided picture's shadow rays on
+/// digits the picture does not have. Measured on the main job's picture (4·10⁶ photons,
+/// stride 3): the direct light between discs 3.8 → 2.3 s, its error against a
+/// 1.6·10⁷-photon picture 2.960 → 2.963 % RMS (docs/rendering.md).
+const BETWEEN_RELATIVE_ERROR: f64 = 0.02;
+
+/// The direct-light samples of the interpolated samples: `auto` to
+/// [`BETWEEN_RELATIVE_ERROR`], a fixed count as given.
+fn between_direct_samples(samples: DirectSamples) -> DirectSamples {
+    match samples {
+        DirectSamples::Auto => DirectSamples::Within(BETWEEN_RELATIVE_ERROR),
+        other => other,
     }
 }
 

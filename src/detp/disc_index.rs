@@ -18,7 +18,7 @@
 
 use super::clip::DiscSupport;
 use super::disc_bvh::DiscBvh;
-use super::{apply_in_segment_order, morton, slot, Crossings, SEGMENT_BLOCK};
+use super::{add_in_segment_order, apply_in_segment_order, morton, slot, Crossings, SEGMENT_BLOCK};
 use crate::embree::{Crossing, Device, DiscScene, EmbreeError};
 use crate::geom::disc::Disc;
 use crate::photon::{PhotonSubset, RaySet, TraceSettings, TraceStats, Tracer, TRACE_CHUNK};
@@ -260,14 +260,13 @@ pub fn estimate_streaming(
                 (list, tests, stats)
             })
             .collect();
+        let mut applied = Vec::with_capacity(lists.len());
         for (list, tests, stats) in lists {
             out.tests += tests;
             trace_stats.add(&stats);
-            for (slot, power) in list {
-                out.power[slot as usize] += power.as_dvec3();
-                out.crossings += 1;
-            }
+            applied.push(list);
         }
+        out.crossings += add_in_segment_order(applied, &mut out.power, Vec3::as_dvec3);
     }
     (index.in_callers_order(out), trace_stats)
 }

@@ -37,6 +37,7 @@ use crate::embree::{Device, EmbreeError};
 use crate::geom::disc::Disc;
 use crate::photon::RaySet;
 use glam::DVec3;
+use rayon::prelude::*;
 use std::fmt;
 use std::str::FromStr;
 use std::time::Instant;
@@ -345,21 +346,82 @@ pub fn cumulate_rings(rings: &[DVec3], levels: usize) -> Vec<DVec3> {
 /// ring, in increasing segment order, lists in order — so that every ring sums its
 /// segments in increasing order, the order the point-major methods use.
 pub(crate) fn apply_in_segment_order(
-    lists: impl IntoIterator<Item = Vec<(u32, u32)>>,
+    lists: Vec<Vec<(u32, u32)>>,
     rays: &RaySet,
     out: &mut Crossings,
 ) {
-    let levels = out.levels as u32;
-    for list in lists {
-        for (slot, segment) in list {
-            let s = segment as usize;
-            out.power[slot as usize] += rays.power_f64(s);
-            out.crossings += 1;
-            if let Some(pairs) = &mut out.pairs {
-                pairs.push((segment, slot / levels));
-            }
+    if let Some(pairs) = &mut out.pairs {
+        let levels = out.levels as u32;
+        for list in &lists {
+            pairs.extend(list.iter().map(|&(slot, segment)| (segment, slot / levels)));
         }
     }
+    out.crossings += add_in_segment_order(lists, &mut out.power, |segment| {
+        rays.power_f64(segment as usize)
+    });
+}
+
+/// Slot ranges the crossing lists are added in, one task each, at most: enough for the
+/// threads to share, and each range small enough to stay in cache while its additions
+/// land.
+const ADD_RANGES: usize = 64;
+
+/// A crossing list regrouped by slot range, and where each range starts in it.
+type RangeGrouped<T> = (Vec<(u32, T)>, Vec<usize>);
+
+/// Adds every `(slot, x)` of `lists` — each list in segment order, lists in order — to
+/// `sums[slot]` as `value(x)`, and returns how many it added. Every slot receives its
+/// additions in exactly that order, so the sums are those of one loop over the lists, bit
+/// for bit; but the lists are first regrouped (stably) by slot range, in parallel, and the
+/// ranges then added in parallel, each range's sums in cache: one thread adding scattered
+/// slots across the whole array was the serial tail of every work window.
+pub(crate) fn add_in_segment_order<T: Copy + Send + Sync>(
+    lists: Vec<Vec<(u32, T)>>,
+    sums: &mut [DVec3],
+    value: impl Fn(T) -> DVec3 + Sync,
+) -> u64 {
+    if sums.is_empty() {
+        return 0;
+    }
+    // A power of two, so a slot's range is a shift away.
+    let span = sums.len().div_ceil(ADD_RANGES).next_power_of_two();
+    let shift = span.trailing_zeros();
+    let ranges = sums.len().div_ceil(span);
+    let grouped: Vec<RangeGrouped<T>> = lists
+        .into_par_iter()
+        .map(|list| {
+            let mut starts = vec![0usize; ranges + 1];
+            for &(slot, _) in &list {
+                starts[(slot >> shift) as usize + 1] += 1;
+            }
+            for r in 0..ranges {
+                starts[r + 1] += starts[r];
+            }
+            let mut next = starts.clone();
+            // Overwritten entry by entry: the counting sort places each exactly once.
+            let mut grouped = list.clone();
+            for &(slot, x) in &list {
+                let r = (slot >> shift) as usize;
+                grouped[next[r]] = (slot, x);
+                next[r] += 1;
+            }
+            (grouped, starts)
+        })
+        .collect();
+    sums.par_chunks_mut(span)
+        .enumerate()
+        .for_each(|(r, range)| {
+            let first = r * span;
+            for (entries, starts) in &grouped {
+                for &(slot, x) in &entries[starts[r]..starts[r + 1]] {
+                    range[slot as usize - first] += value(x);
+                }
+            }
+        });
+    grouped
+        .iter()
+        .map(|(entries, _)| entries.len() as u64)
+        .sum()
 }
 
 /// The crossing slot of disc `disc` in ring `ring` of a support with `levels` rings.
@@ -370,3 +432,48 @@ pub(crate) fn slot(disc: u32, ring: usize, levels: usize) -> u32 {
 
 /// Segments per work item of the segment-major methods; lists are applied in item order.
 pub(crate) const SEGMENT_BLOCK: usize = 8192;
+
+#[cfg(test)]
+mod tests {
+    use super::add_in_segment_order;
+    use crate::photon::PhotonRng;
+    use glam::DVec3;
+
+    #[test]
+    fn ranged_additions_give_the_serial_loops_sums_bit_for_bit() {
+        // Values of very different magnitudes, so that any change of order within a slot
+        // changes the f64 sums' last bits; slot counts around the range boundaries.
+        let mut rng = PhotonRng::for_photon(7, 0);
+        for slots in [1usize, 63, 64, 65, 1000, 4097] {
+            let lists: Vec<Vec<(u32, f64)>> = (0..5)
+                .map(|l| {
+                    (0..if l == 2 { 0 } else { 3 * slots })
+                        .map(|_| {
+                            let slot = (rng.bits() as usize % slots) as u32;
+                            let value =
+                                f64::from(rng.uniform()) * 10f64.powi(rng.bits() as i32 % 17 - 8);
+                            (slot, value)
+                        })
+                        .collect()
+                })
+                .collect();
+            let mut serial = vec![DVec3::ZERO; slots];
+            for list in &lists {
+                for &(slot, value) in list {
+                    serial[slot as usize] += DVec3::splat(value);
+                }
+            }
+            let entries: u64 = lists.iter().map(|l| l.len() as u64).sum();
+            let mut ranged = vec![DVec3::ZERO; slots];
+            let added = add_in_segment_order(lists, &mut ranged, DVec3::splat);
+            assert_eq!(added, entries);
+            for (s, (a, b)) in serial.iter().zip(&ranged).enumerate() {
+                assert_eq!(
+                    a.to_array().map(f64::to_bits),
+                    b.to_array().map(f64::to_bits),
+                    "slot {s} of {slots}"
+                );
+            }
+        }
+    }
+}

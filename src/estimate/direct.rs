@@ -39,15 +39,25 @@ pub const AUTO_RELATIVE_ERROR: f64 = 0.005;
 /// Rounds `Auto` always takes: the spread of fewer rounds is too uncertain to stop on
 /// (stopping when it happens to be small would understate the error).
 pub const AUTO_MIN_ROUNDS: u32 = 16;
+/// Rounds `Within` takes before it may stop where the closed form holds: there the error
+/// bar is floored by the visible share's binomial error and, where every sample agreed,
+/// by C/n, so a small spread by chance cannot stop a point early, and a wholly lit point
+/// stops as soon as n reaches 1/target. The spread alone (textured emitters, the sky)
+/// keeps [`AUTO_MIN_ROUNDS`].
+const WITHIN_MIN_CLOSED_ROUNDS: u32 = 4;
 /// Rounds `Auto` takes at most (1024 samples).
 pub const AUTO_MAX_ROUNDS: u32 = 128;
 
 /// How many samples of the emissive triangles (and of the sky, in the same rounds) each
 /// point gets.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum DirectSamples {
     /// Until the relative standard error is below 0.5 % (128 to 1024 samples).
     Auto,
+    /// As `Auto`, until the relative standard error is below this share instead: for
+    /// points whose other light is itself only a few per cent accurate (a strided
+    /// picture's interpolated pixels).
+    Within(f64),
     /// This many, rounded up to whole rounds of 8, and at least two rounds (so that their
     /// spread gives a standard error).
     Fixed(u32),
@@ -459,11 +469,24 @@ pub fn direct_irradiance_of_shard(
         extent: scene.extent(),
         partial_coverage: scene.has_partial_coverage(),
     };
-    let (min_rounds, max_rounds) = match samples {
-        DirectSamples::Auto => (AUTO_MIN_ROUNDS, AUTO_MAX_ROUNDS),
+    // (rounds before the first stop, the same where the closed form holds, most rounds,
+    // the relative standard error to stop at).
+    let (min_rounds, min_closed_rounds, max_rounds, target) = match samples {
+        DirectSamples::Auto => (
+            AUTO_MIN_ROUNDS,
+            AUTO_MIN_ROUNDS,
+            AUTO_MAX_ROUNDS,
+            AUTO_RELATIVE_ERROR,
+        ),
+        DirectSamples::Within(target) => (
+            AUTO_MIN_ROUNDS,
+            WITHIN_MIN_CLOSED_ROUNDS,
+            AUTO_MAX_ROUNDS,
+            target,
+        ),
         DirectSamples::Fixed(n) => {
             let rounds = n.div_ceil(ROUND).max(2);
-            (rounds, rounds)
+            (rounds, rounds, rounds, AUTO_RELATIVE_ERROR)
         }
     };
     let owned: Vec<usize> = shard.points(points.len()).collect();
@@ -514,7 +537,12 @@ pub fn direct_irradiance_of_shard(
                     sum2 += e * e;
                     visible_share.add(visible, unoccluded, rest, area_rays);
                     rounds += 1;
-                    if rounds >= min_rounds {
+                    let first_stop = if closed.is_some() {
+                        min_closed_rounds
+                    } else {
+                        min_rounds
+                    };
+                    if rounds >= first_stop {
                         let (m, s) = match closed {
                             Some(closed) => visible_share.estimate(closed),
                             None => {
@@ -527,7 +555,7 @@ pub fn direct_irradiance_of_shard(
                         };
                         mean = m;
                         se = s;
-                        if se.element_sum() <= AUTO_RELATIVE_ERROR * m.element_sum() {
+                        if se.element_sum() <= target * m.element_sum() {
                             break;
                         }
                     }
