@@ -480,7 +480,7 @@ struct EstimationFlags {
     /// With --direct shadow-rays: samples of the emissive surfaces and of the sky (one
     /// occlusion ray each) per point (whole rounds
     /// of 8, at least 16), or auto (rounds of 8 until the relative standard error is below
-    /// 0.5 %, 128 to 1024).
+    /// 0.5 %, 128 to 1024; in `render --pixel-stride` the interpolated samples stop at 2 %).
     #[arg(long, default_value = "auto", value_parser = parse_direct_samples)]
     direct_samples: detp::estimate::direct::DirectSamples,
     /// Clip each disc by the geometry around it (on), or use the paper's whole disc (off).
