@@ -248,8 +248,8 @@ impl PointValues {
 /// `--direct-samples auto`: their bounced light is interpolated, a few per cent from the
 /// truth, so the discs' 0.5 % would spend most of a strided picture's shadow rays on
 /// digits the picture does not have. Measured on the main job's picture (4·10⁶ photons,
-/// stride 3): the direct light between discs 3.8 → 2.3 s, its error against a
-/// 1.6·10⁷-photon picture 2.960 → 2.963 % RMS (docs/rendering.md).
+/// stride 3): the direct light between discs 3.3–4.0 → 1.8–2.1 s, its error against a
+/// 1.6·10⁷-photon picture 2.960 → 2.964 % RMS (docs/rendering.md).
 const BETWEEN_RELATIVE_ERROR: f64 = 0.02;
 
 /// The direct-light samples of the interpolated samples: `auto` to

@@ -15,7 +15,8 @@
 //! disc they are lifted from, each one occlusion ray; a direction above the horizon that
 //! nothing blocks adds π·L (the estimator of ∫ L·cosθ·V dω under the density cosθ/π).
 //! `Auto` takes rounds until the relative standard error is below [`AUTO_RELATIVE_ERROR`]
-//! (at least [`AUTO_MIN_ROUNDS`], at most [`AUTO_MAX_ROUNDS`]); a fixed count takes that
+//! (at least [`AUTO_MIN_ROUNDS`], at most [`AUTO_MAX_ROUNDS`]); `Within` the same to
+//! another target (a strided picture's interpolated samples); a fixed count takes that
 //! many samples.
 //!
 //! Randomness is keyed by (seed, point index): the result does not depend on the thread
