@@ -297,6 +297,59 @@ fn the_pipeline_gives_the_same_irradiance_with_every_method_in_every_mode() {
     }
 }
 
+#[test]
+fn a_run_over_kept_rays_gives_the_bits_of_tracing_the_photons_again() {
+    // A strided picture's second pass: the first run, at some points, keeps its rays; a run
+    // at other points counts them instead of tracing, and must give exactly what tracing
+    // the same photons again gives — radius per point or fixed, either direct mode, and
+    // whatever method each run picks for its own points.
+    use detp::estimate::{estimate, DirectMode, Options};
+    let scene = load_scene(&cornell_path());
+    let bvh = bvh(&scene);
+    let (first_points, second_points) = (
+        points::samples(&scene, 400, 3),
+        points::samples(&scene, 60, 4),
+    );
+    for (direct, radius) in [
+        (DirectMode::ShadowRays, points::Radius::Auto),
+        (DirectMode::Detp, points::Radius::Relative(0.02)),
+    ] {
+        let options = Options {
+            photons: 60_000,
+            radius,
+            direct,
+            ..Options::default()
+        };
+        let keeping = Options {
+            keep_rays: true,
+            ..options.clone()
+        };
+        let mut first = estimate(&scene, &bvh, &first_points, &keeping, &|_| {}).unwrap();
+        let streamed = estimate(&scene, &bvh, &first_points, &options, &|_| {}).unwrap();
+        assert_eq!(
+            first.irradiance, streamed.irradiance,
+            "{direct}: keeping changed the first run"
+        );
+        let kept = first.kept_rays.take().expect("the rays fit: they are kept");
+        assert!(kept.segments() > 60_000, "{kept:?}");
+        let again = estimate(&scene, &bvh, &second_points, &options, &|_| {}).unwrap();
+        let counted = Options {
+            kept_rays: Some(kept),
+            ..options.clone()
+        };
+        let from_kept = estimate(&scene, &bvh, &second_points, &counted, &|_| {}).unwrap();
+        assert_eq!(from_kept.radius, again.radius, "{direct}");
+        assert!(
+            from_kept.irradiance == again.irradiance
+                && from_kept.standard_error == again.standard_error
+                && from_kept.bias == again.bias
+                && from_kept.disc_radius == again.disc_radius,
+            "{direct}, radius {radius}: the kept rays' run differs from tracing again"
+        );
+        assert!(from_kept.irradiance.iter().any(|e| e.x > 0.0));
+    }
+}
+
 fn unit(v: Vec3) -> Vec3 {
     v.normalize_or(Vec3::Z)
 }

@@ -139,7 +139,7 @@ pub struct Merged {
 
 /// What the estimate step gave: the estimate, or (for a shard) its part's statistics.
 pub enum Estimated {
-    Whole(Estimate),
+    Whole(Box<Estimate>),
     Part(serde_json::Map<String, serde_json::Value>),
 }
 
@@ -315,7 +315,7 @@ pub fn run(args: &IrradianceArgs) -> Result<(), Failure> {
         &args.sharding,
         "irradiance",
     )? {
-        Estimated::Whole(e) => e,
+        Estimated::Whole(e) => *e,
         Estimated::Part(mut stats) => {
             built.record(&mut stats);
             return write_part_stats(args.stats.as_deref(), stats, phases);
@@ -555,7 +555,7 @@ pub fn estimate(
     if let Some(serde_json::Value::Object(inner)) = estimate.stats.remove("phases") {
         phases.absorb(inner);
     }
-    Ok(Estimated::Whole(estimate))
+    Ok(Estimated::Whole(Box::new(estimate)))
 }
 
 /// The clip stage's shares from `paths` (None when none are given), each checked to be

@@ -599,6 +599,8 @@ impl EstimationFlags {
             direct_samples: self.direct_samples,
             clip_sectors: if self.clip { self.clip_sectors } else { 0 },
             batches: self.batches,
+            keep_rays: false,
+            kept_rays: None,
         }
     }
 }

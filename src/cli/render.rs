@@ -136,7 +136,7 @@ fn strided(
         |x, y| render::sample_at(view.width, k, x, y),
     );
     let options = &args.estimation;
-    let whole = |pts: &Points, phases: &mut PhaseClock| match estimate(
+    let whole = |pts: &Points, options: &Options, phases: &mut PhaseClock| match estimate(
         scene,
         bvh,
         pts,
@@ -145,10 +145,17 @@ fn strided(
         &Sharding::Whole,
         "render --at-pixels",
     )? {
-        Estimated::Whole(e) => Ok(e),
+        Estimated::Whole(e) => Ok(*e),
         Estimated::Part(_) => Err(Failure::Internal("a whole run gave a part".into())),
     };
-    let first = whole(&points.subset(&plan.discs), phases)?;
+    // The first pass keeps its rays where they fit, so that the second counts them instead
+    // of tracing the same photons again: the same bits either way.
+    let keeping = Options {
+        keep_rays: true,
+        ..options.clone()
+    };
+    let mut first = whole(&points.subset(&plan.discs), &keeping, phases)?;
+    let kept_rays = first.kept_rays.take();
     let mut values = PointValues::new(points.len());
     values.keep(&plan.discs, &first);
     let (between, own): (Vec<&stride::Between>, Vec<&stride::Between>) = plan
@@ -156,10 +163,15 @@ fn strided(
         .iter()
         .partition(|b| b.within_discs(points, &values.disc_radius));
     let own: Vec<u32> = own.iter().map(|b| b.point).collect();
+    let second_from_kept = !own.is_empty() && kept_rays.is_some();
     if !own.is_empty() {
         // The same photons again, for the samples whose anchors' discs turned out too small.
+        let again = Options {
+            kept_rays,
+            ..options.clone()
+        };
         let mut second = PhaseClock::start();
-        let e = whole(&points.subset(&own), &mut second)?;
+        let e = whole(&points.subset(&own), &again, &mut second)?;
         values.keep(&own, &e);
     }
     phases.lap("second_pass_seconds");
@@ -200,9 +212,9 @@ fn strided(
         own.len(),
         between.len()
     );
-    let mut first = first;
     let stats = &mut first.stats;
     stats.insert("pixel_stride".into(), json!(args.pixel_stride));
+    stats.insert("second_pass_from_kept_rays".into(), json!(second_from_kept));
     stats.insert("disc_points".into(), json!(plan.discs.len() + own.len()));
     stats.insert("second_pass_points".into(), json!(own.len()));
     stats.insert("interpolated_points".into(), json!(between.len()));
@@ -365,7 +377,7 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
             &args.sharding,
             "render --at-pixels",
         )? {
-            Estimated::Whole(e) => e,
+            Estimated::Whole(e) => *e,
             Estimated::Part(mut stats) => {
                 built.record(&mut stats);
                 return write_part_stats(args.stats.as_deref(), stats, phases);
@@ -387,7 +399,7 @@ pub fn run(args: &RenderArgs) -> Result<(), Failure> {
             &args.sharding,
             "render",
         )? {
-            Estimated::Whole(e) => e,
+            Estimated::Whole(e) => *e,
             Estimated::Part(mut stats) => {
                 built.record(&mut stats);
                 return write_part_stats(args.stats.as_deref(), stats, phases);

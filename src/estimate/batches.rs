@@ -1,12 +1,12 @@
 //! Tracing and querying the photon batches: each batch's photons traced (or taken from a
-//! ray file) and their crossings found by the planned method — streamed into the disc BVH,
+//! ray file or an earlier run's kept rays, or kept for a later run) and their crossings found by the planned method — streamed into the disc BVH,
 //! or stored and queried — into the per-point ring sums of a [`Partial`]; the photon map
 //! over all batches at once. Stops early at `--target-error`. Nothing here chooses a
 //! radius or combines batches (that is `finish`), nothing is printed or written.
 
 use super::finish::{add_direct, combine, index_json};
 use super::partial::{PartCounts, Partial, Shard, Shared};
-use super::plan::{auto_k, Plan, AUTO_K_AT_1E6};
+use super::plan::{auto_k, KeptRays, Plan, AUTO_K_AT_1E6};
 use super::{Estimate, EstimateError, Neighbours, Options, Progress};
 use crate::detp::batches::{self, BatchSums};
 use crate::detp::landing::LandingTree;
@@ -52,7 +52,8 @@ impl BatchRun {
 }
 
 /// Traces and queries the batches of `shard` (all of them for the whole run, stopping
-/// early at a target error), batch by batch, into a [`Partial`].
+/// early at a target error), batch by batch, into a [`Partial`], and the traced rays
+/// where the plan keeps them and every batch was traced.
 pub(super) fn trace_batches(
     mut plan: Plan,
     scene: &Scene,
@@ -61,7 +62,7 @@ pub(super) fn trace_batches(
     options: &Options,
     shard: Shard,
     progress: &(dyn Fn(Progress) + Sync),
-) -> Result<Partial, EstimateError> {
+) -> Result<(Partial, Option<KeptRays>), EstimateError> {
     let mine: Vec<usize> = shard.batches(options.batches).collect();
     let photons_here: u64 = mine
         .iter()
@@ -84,24 +85,21 @@ pub(super) fn trace_batches(
         unit: "photons",
     });
     let advance = |n: u64| progress(Progress::Advance(n));
+    let mut kept = Vec::new();
     if plan.stream {
         streamed_batches(&mut plan, bvh, &mine, options, &mut run, &advance)?;
     } else {
         stored_batches(
-            &mut plan, scene, bvh, points, &mine, options, &mut run, &advance,
+            &mut plan, scene, bvh, points, &mine, options, &mut run, &advance, &mut kept,
         )?;
     }
     progress(Progress::End);
     plan.phases.lap("trace_and_query_seconds");
     let kernels = bvh.device().kernels();
-    Ok(into_partial(
-        plan,
-        run,
-        shard,
-        options,
-        points.len(),
-        kernels,
-    ))
+    let kept = (plan.keep_rays && kept.len() == options.batches)
+        .then(|| KeptRays::new(plan.photons, plan.counts, kept));
+    let part = into_partial(plan, run, shard, options, points.len(), kernels);
+    Ok((part, kept))
 }
 
 /// Batches traced straight into the disc BVH: no ray is stored.
@@ -140,7 +138,8 @@ fn streamed_batches(
 }
 
 /// Stored rays, batch by batch: a DETP index built once over the discs, or (the landing
-/// estimator) each batch's landings in a k-d tree.
+/// estimator) each batch's landings in a k-d tree. Where the plan keeps its rays, each
+/// batch's traced rays go to `kept`, in batch order.
 #[allow(clippy::too_many_arguments)]
 fn stored_batches(
     plan: &mut Plan,
@@ -151,6 +150,7 @@ fn stored_batches(
     options: &Options,
     run: &mut BatchRun,
     advance: &(dyn Fn(u64) + Sync),
+    kept: &mut Vec<RaySet>,
 ) -> Result<(), EstimateError> {
     let built = if plan.method == Method::Landing {
         None
@@ -213,6 +213,9 @@ fn stored_batches(
                 power
             }
         };
+        if plan.keep_rays && plan.file_rays.is_none() {
+            kept.push(std::mem::take(&mut batch));
+        }
         if run.push(b, power, plan, options) {
             break;
         }
@@ -346,5 +349,6 @@ pub(super) fn photon_map(
         radius: plan.radius,
         notes: std::mem::take(&mut plan.notes),
         stats,
+        kept_rays: None,
     }
 }

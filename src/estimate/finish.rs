@@ -170,6 +170,7 @@ fn assemble(
         radius: first.radius,
         notes: first.notes.clone(),
         stats,
+        kept_rays: None,
     }
 }
 

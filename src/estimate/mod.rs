@@ -63,11 +63,11 @@ use direct::{DirectLight, DirectSamples};
 pub use finish::{finish, finish_in_blocks};
 use glam::DVec3;
 pub use partial::{PartCounts, Partial, Shard, Shared};
-pub use plan::ClipStage;
 pub use plan::{
     auto_k, auto_radius, AutoRadius, AUTO_CROSSINGS_AT_1E6, AUTO_K_AT_1E6, AUTO_LEVELS,
     AUTO_MAX_RADIUS_SHARE, FIXED_LEVELS,
 };
+pub use plan::{ClipStage, KeptRays};
 use serde_json::json;
 use std::fmt;
 use std::path::PathBuf;
@@ -158,6 +158,12 @@ pub struct Options {
     /// Interleaved photon batches (2 to [`MAX_BATCHES`]): their spread gives the standard
     /// error, and a shard takes whole batches.
     pub batches: usize,
+    /// Keep the run's traced rays in its estimate ([`Estimate::kept_rays`]) where they fit
+    /// in half of `memory_limit`, for a run over the same photons at other points.
+    pub keep_rays: bool,
+    /// An earlier run's rays, counted instead of tracing: the same photons, radius and
+    /// batches as that run (the same options but the points).
+    pub kept_rays: Option<KeptRays>,
 }
 
 /// The most photon batches a run may have.
@@ -182,6 +188,8 @@ impl Default for Options {
             direct_samples: DirectSamples::Auto,
             clip_sectors: crate::detp::clip::DEFAULT_SECTORS,
             batches: BATCHES,
+            keep_rays: false,
+            kept_rays: None,
         }
     }
 }
@@ -224,6 +232,8 @@ pub struct Estimate {
     pub notes: Vec<String>,
     /// Counts and seconds per phase, as JSON values.
     pub stats: serde_json::Map<String, serde_json::Value>,
+    /// The traced rays, where `Options::keep_rays` asked for them and they fitted.
+    pub kept_rays: Option<KeptRays>,
 }
 
 impl Estimate {
@@ -365,8 +375,11 @@ pub fn estimate_with_direct(
     if plan.method == Method::PhotonMap {
         return Ok(batches::photon_map(&mut plan, points, options, progress));
     }
-    let part = batches::trace_batches(plan, scene, bvh, points, options, Shard::WHOLE, progress)?;
-    finish(std::slice::from_ref(&part))
+    let (part, kept) =
+        batches::trace_batches(plan, scene, bvh, points, options, Shard::WHOLE, progress)?;
+    let mut estimate = finish(std::slice::from_ref(&part))?;
+    estimate.kept_rays = kept;
+    Ok(estimate)
 }
 
 /// The part of a run that shard `shard` computes: the sums of its photon batches (and,
@@ -384,7 +397,7 @@ pub fn estimate_shard(
 ) -> Result<Partial, EstimateError> {
     check_shardable(options, shard)?;
     let plan = plan::plan(scene, bvh, points, options, shard, None, clipped, progress)?;
-    batches::trace_batches(plan, scene, bvh, points, options, shard, progress)
+    Ok(batches::trace_batches(plan, scene, bvh, points, options, shard, progress)?.0)
 }
 
 /// Shard `shard`'s share of a sharded run's clipping — the discs i with i mod N = I —, the

@@ -1,5 +1,5 @@
-//! Planning a run: what every shard fixes before it traces — the photons (traced, or read
-//! from a ray file), the outer radius and the nested levels below it, the method, the
+//! Planning a run: what every shard fixes before it traces — the photons (traced, read
+//! from a ray file, or an earlier run's [`KeptRays`]), the outer radius and the nested levels below it, the method, the
 //! memory it will take, the discs' supports, and (where it is carried) the direct light.
 //! Everything here is a deterministic function of the scene, the points and the options,
 //! so every shard plans the same run. A sharded job's clip stage ([`clip_stage`]) plans up
@@ -26,6 +26,7 @@ use crate::photon::{
 use crate::scene::Scene;
 use glam::DVec3;
 use serde_json::json;
+use std::sync::Arc;
 
 type Stats = serde_json::Map<String, serde_json::Value>;
 
@@ -102,7 +103,7 @@ pub fn auto_k(photons: u64) -> usize {
 /// Segments and landings DETP will count, per photon: measured on a pilot of the run's
 /// own photons (or on the ray file).
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct SegmentCounts {
+pub(super) struct SegmentCounts {
     segments_per_photon: f64,
     landings_per_photon: f64,
 }
@@ -118,6 +119,53 @@ impl SegmentCounts {
     }
 }
 
+/// A whole run's traced rays, batch by batch, with what its pilot measured: a run over the
+/// same photons at other points (`Options::kept_rays`) counts them instead of tracing the
+/// photons again, and sizes its radius exactly as the run that traced them did, so it
+/// gives the same bits as tracing again would (the stored and streamed queries are the
+/// same sums). Cloning shares the rays.
+#[derive(Clone)]
+pub struct KeptRays {
+    photons: u64,
+    counts: SegmentCounts,
+    parts: Arc<Vec<RaySet>>,
+}
+
+impl KeptRays {
+    pub(super) fn new(photons: u64, counts: SegmentCounts, parts: Vec<RaySet>) -> KeptRays {
+        KeptRays {
+            photons,
+            counts,
+            parts: Arc::new(parts),
+        }
+    }
+
+    /// Segments kept, over all batches.
+    pub fn segments(&self) -> usize {
+        self.parts.iter().map(RaySet::len).sum()
+    }
+}
+
+/// The same rays, not equal ones: comparing segment by segment would cost a pass over
+/// them for what only their origin decides.
+impl PartialEq for KeptRays {
+    fn eq(&self, other: &KeptRays) -> bool {
+        Arc::ptr_eq(&self.parts, &other.parts)
+    }
+}
+
+impl std::fmt::Debug for KeptRays {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "KeptRays {{ photons: {}, batches: {}, segments: {} }}",
+            self.photons,
+            self.parts.len(),
+            self.segments()
+        )
+    }
+}
+
 /// The segment depth DETP starts counting at.
 fn min_depth(direct: DirectMode) -> u8 {
     match direct {
@@ -130,8 +178,13 @@ fn min_depth(direct: DirectMode) -> u8 {
 pub(super) struct Plan<'a> {
     pub tracer: Tracer<'a>,
     pub settings: TraceSettings,
-    /// A ray file's photon count and its rays split by batch.
-    pub file_rays: Option<(u64, Vec<RaySet>)>,
+    /// A ray file's (or an earlier run's kept) photon count and its rays split by batch.
+    pub file_rays: Option<(u64, Arc<Vec<RaySet>>)>,
+    /// Keep each batch's traced rays for [`KeptRays`] (stored batches, all in memory).
+    pub keep_rays: bool,
+    /// What the pilot (or the ray file) measured: kept with the rays, so that a run over
+    /// them sizes its radius exactly as this one did.
+    pub counts: SegmentCounts,
     pub photons: u64,
     pub depth_from: u8,
     /// The outer radius d (m): every disc is indexed at it.
@@ -156,7 +209,7 @@ pub(super) struct Plan<'a> {
 /// The photons a run counts: a ray file's, split by batch, or the run's own, measured on a
 /// pilot of every k-th photon (so the pilot sees the run's emitters).
 struct PhotonSource {
-    file_rays: Option<(u64, Vec<RaySet>)>,
+    file_rays: Option<(u64, Arc<Vec<RaySet>>)>,
     photons: u64,
     counts: SegmentCounts,
 }
@@ -175,6 +228,13 @@ fn photon_source(
             "{scene_name}: the scene has no lights and no emissive surfaces: {}",
             crate::scene::NO_LIGHT_ADVICE
         )));
+    }
+    if let Some(kept) = &options.kept_rays {
+        return Ok(PhotonSource {
+            file_rays: Some((kept.photons, Arc::clone(&kept.parts))),
+            photons: kept.photons,
+            counts: kept.counts,
+        });
     }
     let Some(path) = &options.rays else {
         let photons = options.photons;
@@ -201,7 +261,7 @@ fn photon_source(
     Ok(PhotonSource {
         counts: SegmentCounts::of(&parts, header.photons),
         photons: header.photons,
-        file_rays: Some((header.photons, parts)),
+        file_rays: Some((header.photons, Arc::new(parts))),
     })
 }
 
@@ -257,10 +317,12 @@ fn outer_radius(
 }
 
 /// The method (fixed, or from r = Δx/d) and whether it streams photons into the disc BVH.
+#[allow(clippy::too_many_arguments)]
 fn choose_method(
     points: &Points,
     radius: f32,
     segments: f64,
+    keep: bool,
     scene: &Scene,
     options: &Options,
     notes: &mut Vec<String>,
@@ -286,7 +348,8 @@ fn choose_method(
             auto_choice.method
         }
     };
-    let stream = matches!(method, Method::DiscEmbree | Method::DiscBvh) && options.rays.is_none();
+    let stream =
+        matches!(method, Method::DiscEmbree | Method::DiscBvh) && !keep && !from_rays(options);
     (method, stream)
 }
 
@@ -304,6 +367,7 @@ fn levels_of(method: Method, rule: RadiusRule) -> usize {
 fn check_plan_memory(
     method: Method,
     stream: bool,
+    keep: bool,
     discs: usize,
     levels: usize,
     radius: f32,
@@ -312,13 +376,14 @@ fn check_plan_memory(
     options: &Options,
     stats: &mut Stats,
 ) -> Result<(), EstimateError> {
-    // Batches are traced one at a time (the photon map keeps them all).
-    let held = if method == Method::PhotonMap {
+    // Batches are traced one at a time (the photon map, and a run keeping its rays, keep
+    // them all).
+    let held = if method == Method::PhotonMap || keep {
         segments
     } else {
         segments / options.batches as f64
     };
-    let from_file = options.rays.is_some();
+    let from_file = from_rays(options);
     let ray_bytes = if stream || from_file {
         0.0
     } else {
@@ -485,10 +550,17 @@ struct Front<'a> {
     discs: Vec<Disc>,
     method: Method,
     stream: bool,
+    /// Keep the traced rays (stored batches).
+    keep: bool,
     levels: usize,
     notes: Vec<String>,
     stats: Stats,
     phases: PhaseClock,
+}
+
+/// Whether the run counts rays it does not trace: a ray file's or an earlier run's.
+fn from_rays(options: &Options) -> bool {
+    options.rays.is_some() || options.kept_rays.is_some()
 }
 
 fn front<'a>(
@@ -533,8 +605,13 @@ fn front<'a>(
         ..points.clone()
     };
     let discs = points.discs(radius);
+    // All batches' rays at once, within half the memory limit; else the run streams and
+    // keeps none.
+    let keep = options.keep_rays
+        && !from_rays(options)
+        && segments * BYTES_PER_SEGMENT as f64 <= 0.5 * options.memory_limit as f64;
     let (method, stream) = choose_method(
-        &points, radius, segments, scene, options, &mut notes, &mut stats,
+        &points, radius, segments, keep, scene, options, &mut notes, &mut stats,
     );
     Ok(Front {
         tracer,
@@ -548,6 +625,7 @@ fn front<'a>(
         discs,
         method,
         stream,
+        keep: keep && method.is_detp(),
         levels: levels_of(method, rule),
         notes,
         stats,
@@ -637,6 +715,7 @@ pub(super) fn plan<'a>(
         discs,
         method,
         stream,
+        keep,
         levels,
         notes,
         mut stats,
@@ -645,6 +724,7 @@ pub(super) fn plan<'a>(
     check_plan_memory(
         method,
         stream,
+        keep,
         discs.len(),
         levels,
         radius,
@@ -677,6 +757,8 @@ pub(super) fn plan<'a>(
         settings,
         photon_power,
         file_rays: source.file_rays,
+        keep_rays: keep,
+        counts: source.counts,
         photons: source.photons,
         depth_from,
         radius,
