@@ -333,6 +333,13 @@ fn a_run_over_kept_rays_gives_the_bits_of_tracing_the_photons_again() {
         let kept = first.kept_rays.take().expect("the rays fit: they are kept");
         assert!(kept.segments() > 60_000, "{kept:?}");
         let again = estimate(&scene, &bvh, &second_points, &options, &|_| {}).unwrap();
+        // Rays of other photons are refused, not counted.
+        let other_seed = Options {
+            kept_rays: Some(kept.clone()),
+            seed: options.seed + 1,
+            ..options.clone()
+        };
+        assert!(estimate(&scene, &bvh, &second_points, &other_seed, &|_| {}).is_err());
         let counted = Options {
             kept_rays: Some(kept),
             ..options.clone()

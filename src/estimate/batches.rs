@@ -1,6 +1,7 @@
 //! Tracing and querying the photon batches: each batch's photons traced (or taken from a
-//! ray file or an earlier run's kept rays, or kept for a later run) and their crossings found by the planned method — streamed into the disc BVH,
-//! or stored and queried — into the per-point ring sums of a [`Partial`]; the photon map
+//! ray file or an earlier run's kept rays; kept for a later run where asked) and their
+//! crossings found by the planned method — streamed into the disc BVH, or stored and
+//! queried — into the per-point ring sums of a [`Partial`]; the photon map
 //! over all batches at once. Stops early at `--target-error`. Nothing here chooses a
 //! radius or combines batches (that is `finish`), nothing is printed or written.
 
@@ -97,7 +98,7 @@ pub(super) fn trace_batches(
     plan.phases.lap("trace_and_query_seconds");
     let kernels = bvh.device().kernels();
     let kept = (plan.keep_rays && kept.len() == options.batches)
-        .then(|| KeptRays::new(plan.photons, plan.counts, kept));
+        .then(|| KeptRays::new(plan.settings, plan.depth_from, plan.counts, kept));
     let part = into_partial(plan, run, shard, options, points.len(), kernels);
     Ok((part, kept))
 }

@@ -1,6 +1,7 @@
 //! Planning a run: what every shard fixes before it traces — the photons (traced, read
-//! from a ray file, or an earlier run's [`KeptRays`]), the outer radius and the nested levels below it, the method, the
-//! memory it will take, the discs' supports, and (where it is carried) the direct light.
+//! from a ray file, or an earlier run's [`KeptRays`]), the outer radius and the nested
+//! levels below it, the method, the memory it will take, the discs' supports, and (where
+//! it is carried) the direct light.
 //! Everything here is a deterministic function of the scene, the points and the options,
 //! so every shard plans the same run. A sharded job's clip stage ([`clip_stage`]) plans up
 //! to the discs and clips only its share of them; its trace shards take the supports from
@@ -126,15 +127,24 @@ impl SegmentCounts {
 /// same sums). Cloning shares the rays.
 #[derive(Clone)]
 pub struct KeptRays {
-    photons: u64,
+    /// What traced them (photons, seed, bounces), from which depth, in how many batches:
+    /// a run over them must ask for the same.
+    settings: TraceSettings,
+    depth_from: u8,
     counts: SegmentCounts,
     parts: Arc<Vec<RaySet>>,
 }
 
 impl KeptRays {
-    pub(super) fn new(photons: u64, counts: SegmentCounts, parts: Vec<RaySet>) -> KeptRays {
+    pub(super) fn new(
+        settings: TraceSettings,
+        depth_from: u8,
+        counts: SegmentCounts,
+        parts: Vec<RaySet>,
+    ) -> KeptRays {
         KeptRays {
-            photons,
+            settings,
+            depth_from,
             counts,
             parts: Arc::new(parts),
         }
@@ -159,7 +169,7 @@ impl std::fmt::Debug for KeptRays {
         write!(
             f,
             "KeptRays {{ photons: {}, batches: {}, segments: {} }}",
-            self.photons,
+            self.settings.photons,
             self.parts.len(),
             self.segments()
         )
@@ -230,9 +240,18 @@ fn photon_source(
         )));
     }
     if let Some(kept) = &options.kept_rays {
+        if kept.settings != *settings
+            || kept.depth_from != depth_from
+            || kept.parts.len() != options.batches
+        {
+            return Err(EstimateError::Internal(format!(
+                "kept rays of {kept:?} ({:?}, from bounce {}) given to a run of {settings:?}, from bounce {depth_from}, in {} batches",
+                kept.settings, kept.depth_from, options.batches
+            )));
+        }
         return Ok(PhotonSource {
-            file_rays: Some((kept.photons, Arc::clone(&kept.parts))),
-            photons: kept.photons,
+            file_rays: Some((kept.settings.photons, Arc::clone(&kept.parts))),
+            photons: kept.settings.photons,
             counts: kept.counts,
         });
     }
