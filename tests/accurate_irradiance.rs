@@ -179,15 +179,7 @@ fn direct_light_from_an_emissive_rectangle_matches_the_configuration_factor() {
             square("floor", 0.0, 6.0, 0, 1.0),
             square("lamp", h, 2.0 * half, 1, -1.0),
         ],
-        materials: vec![
-            material("black", 0.0),
-            MaterialData {
-                name: "lamp".into(),
-                base_color: Vec3::ZERO,
-                emission: Vec3::splat(le),
-                ..MaterialData::default()
-            },
-        ],
+        materials: vec![material("black", 0.0), lamp_material(le)],
         ..GltfDocument::default()
     };
     let path = write(dir.path(), "lamp.glb", &doc);
@@ -237,18 +229,23 @@ fn half_lamp_scene(dir: &std::path::Path) -> (Scene, detp::embree::TriangleScene
                 double_sided: true,
                 ..material("black", 0.0)
             },
-            MaterialData {
-                name: "lamp".into(),
-                base_color: Vec3::ZERO,
-                emission: Vec3::splat(LAMP_LE),
-                ..MaterialData::default()
-            },
+            lamp_material(LAMP_LE),
         ],
         ..GltfDocument::default()
     };
     let scene = load_scene(&write(dir, "half-lamp.glb", &doc));
     let bvh = bvh(&scene);
     (scene, bvh)
+}
+
+/// A black emitter of radiance `le`.
+fn lamp_material(le: f32) -> MaterialData {
+    MaterialData {
+        name: "lamp".into(),
+        base_color: Vec3::ZERO,
+        emission: Vec3::splat(le),
+        ..MaterialData::default()
+    }
 }
 
 const LAMP_HEIGHT: f32 = 0.8;

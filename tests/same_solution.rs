@@ -287,10 +287,7 @@ fn the_pipeline_gives_the_same_irradiance_with_every_method_in_every_mode() {
         ] {
             let got = run(method);
             assert!(
-                got.irradiance == oracle.irradiance
-                    && got.standard_error == oracle.standard_error
-                    && got.bias == oracle.bias
-                    && got.disc_radius == oracle.disc_radius,
+                same_values(&got, &oracle),
                 "{method}, direct {direct}, {clip_sectors} sectors, radius {radius}: differs from raw"
             );
         }
@@ -347,14 +344,20 @@ fn a_run_over_kept_rays_gives_the_bits_of_tracing_the_photons_again() {
         let from_kept = estimate(&scene, &bvh, &second_points, &counted, &|_| {}).unwrap();
         assert_eq!(from_kept.radius, again.radius, "{direct}");
         assert!(
-            from_kept.irradiance == again.irradiance
-                && from_kept.standard_error == again.standard_error
-                && from_kept.bias == again.bias
-                && from_kept.disc_radius == again.disc_radius,
+            same_values(&from_kept, &again),
             "{direct}, radius {radius}: the kept rays' run differs from tracing again"
         );
         assert!(from_kept.irradiance.iter().any(|e| e.x > 0.0));
     }
+}
+
+/// Whether two estimates give every point the same bits: irradiance, standard error, bias
+/// and disc radius.
+fn same_values(a: &detp::estimate::Estimate, b: &detp::estimate::Estimate) -> bool {
+    a.irradiance == b.irradiance
+        && a.standard_error == b.standard_error
+        && a.bias == b.bias
+        && a.disc_radius == b.disc_radius
 }
 
 fn unit(v: Vec3) -> Vec3 {
