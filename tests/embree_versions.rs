@@ -88,6 +88,7 @@ fn embree_3_and_4_give_the_same_rays_and_irradiance() {
         Method::DiscEmbree,
         Method::DiscOctree,
         Method::DiscBvh,
+        Method::BoxTree,
     ] {
         let options = Options {
             method: MethodChoice::Fixed(method),

@@ -1,5 +1,5 @@
 //! Hard cases: numerically awkward geometry, rays and parameters. Every case asserts a
-//! concrete outcome, and on every case all five DETP methods find the same crossings and
+//! concrete outcome, and on every case all six DETP methods find the same crossings and
 //! bit for bit the same irradiance, with no NaN or infinity anywhere.
 
 mod common;
@@ -18,12 +18,13 @@ use glam::{DVec3, Vec3};
 use serde_json::json;
 use std::path::Path;
 
-const DETP: [Method; 5] = [
+const DETP: [Method; 6] = [
     Method::Raw,
     Method::SphereCache,
     Method::DiscEmbree,
     Method::DiscOctree,
     Method::DiscBvh,
+    Method::BoxTree,
 ];
 
 /// Runs every DETP method, asserts they agree exactly and everything is finite, and returns

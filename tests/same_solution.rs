@@ -13,7 +13,7 @@ mod common;
 
 use common::*;
 use detp::detp::clip::DiscSupport;
-use detp::detp::{disc_index, estimate, points, Method, MethodSettings};
+use detp::detp::{box_tree, disc_index, estimate, points, Method, MethodSettings};
 use detp::embree::{Device, TriangleScene};
 use detp::geom::Disc;
 use detp::photon::{trace_photons, trace_subset, PhotonSubset, RaySet, TraceSettings, Tracer};
@@ -88,6 +88,7 @@ fn check_methods_with(
         (Method::DiscEmbree, 0.65),
         (Method::DiscOctree, 0.65),
         (Method::DiscBvh, 0.65),
+        (Method::BoxTree, 0.65),
     ];
     for (method, q) in runs {
         let name = format!("{name} Q={q}");
@@ -194,7 +195,7 @@ fn tree_all_methods_agree_exactly() {
 }
 
 #[test]
-fn streaming_equals_stored_rays_at_any_thread_count_in_both_disc_bvhs() {
+fn streaming_equals_stored_rays_at_any_thread_count_in_both_disc_bvhs_and_the_box_tree() {
     let path = cornell_path();
     let scene = load_scene(&path);
     let bvh = bvh(&scene);
@@ -247,6 +248,27 @@ fn streaming_equals_stored_rays_at_any_thread_count_in_both_disc_bvhs() {
             );
             assert_eq!(streamed.crossings, stored.crossings);
         }
+        // The box tree splits its work where lists are long: over the whole run's rays,
+        // at one thread and three, it gives the BVH's bits.
+        let tree = box_tree::BoxTree::build(&discs);
+        let whole_run = disc_index::estimate(&all_rays, &embree, false);
+        for threads in [1, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let (found, stats) =
+                pool.install(|| box_tree::estimate(&all_rays, &discs, &tree, &support, false));
+            assert!(
+                stats.peak_path_segments > 4096,
+                "the tree never split its work"
+            );
+            assert!(
+                found.power == whole_run.power,
+                "{threads} threads, depth ≥ {min_depth}: the box tree differs from the BVH"
+            );
+            assert_eq!(found.crossings, whole_run.crossings);
+        }
     }
 }
 
@@ -284,6 +306,7 @@ fn the_pipeline_gives_the_same_irradiance_with_every_method_in_every_mode() {
             Method::DiscEmbree,
             Method::DiscOctree,
             Method::DiscBvh,
+            Method::BoxTree,
         ] {
             let got = run(method);
             assert!(
@@ -399,6 +422,7 @@ proptest! {
             Method::DiscEmbree,
             Method::DiscOctree,
             Method::DiscBvh,
+            Method::BoxTree,
         ] {
             let (got, _) = estimate(method, &rays, &discs, &whole, &s, &device, true).unwrap();
             prop_assert_eq!(got.sorted_pairs(), oracle.sorted_pairs(), "{}", method);
@@ -445,6 +469,7 @@ proptest! {
             Method::DiscEmbree,
             Method::DiscOctree,
             Method::DiscBvh,
+            Method::BoxTree,
         ] {
                 let (got, _) = estimate(method, &rays, &discs, &support, &s, &device, true).unwrap();
                 prop_assert_eq!(got.sorted_pairs(), oracle.sorted_pairs(), "{}", method);

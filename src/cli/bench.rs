@@ -8,6 +8,7 @@ use super::Failure;
 use super::{LightFlags, LoadFlags};
 use detp::detp::clip::DEFAULT_SECTORS;
 use detp::detp::clip::{ClipShare, DiscSupport, Proofs};
+use detp::detp::memory::HELD_SEGMENT_BYTES;
 use detp::detp::points::{self, Points, Radius};
 use detp::detp::scan::{scan, SegmentSlices};
 use detp::detp::{BuiltMethod, IndexReport, Method, MethodSettings};
@@ -458,8 +459,14 @@ struct Row {
 fn index_bytes(report: &IndexReport, device: &Device, embree_before: u64, threads: usize) -> u64 {
     match report {
         IndexReport::Raw => 0,
-        // Eight 4-byte arrays per held segment, one chain per thread.
-        IndexReport::SphereCache(s) => s.peak_chain_segments * 32 * threads as u64,
+        // One chain per thread.
+        IndexReport::SphereCache(s) => {
+            (s.peak_chain_segments as f64 * HELD_SEGMENT_BYTES) as u64 * threads as u64
+        }
+        // One path of lists per thread.
+        IndexReport::BoxTree(s) => {
+            (s.peak_path_segments as f64 * HELD_SEGMENT_BYTES) as u64 * threads as u64
+        }
         IndexReport::DiscEmbree { discs } => {
             device.memory_peak_bytes().saturating_sub(embree_before)
                 + (*discs * std::mem::size_of::<Disc>()) as u64

@@ -287,7 +287,7 @@ enum BenchCommand {
         #[arg(
             long,
             value_delimiter = ',',
-            default_value = "raw,sphere-cache,disc-embree,disc-bvh,disc-octree"
+            default_value = "raw,sphere-cache,box-tree,disc-embree,disc-bvh,disc-octree"
         )]
         methods: Vec<detp::detp::Method>,
         /// Timed runs per configuration; the median is reported.
@@ -450,7 +450,8 @@ fn parse_length(text: &str) -> Result<detp::detp::points::Radius, String> {
 /// How irradiance is estimated (`detp irradiance`, `detp render`).
 #[derive(clap::Args)]
 struct EstimationFlags {
-    /// raw | sphere-cache | disc-embree | disc-bvh (detp's own disc BVH) | disc-octree
+    /// raw | sphere-cache | box-tree (the sphere cache's lists around cells of points, in
+    /// boxes and normal cones) | disc-embree | disc-bvh (detp's own disc BVH) | disc-octree
     /// (DETP, all the same solution),
     /// photon-map (Jensen's k nearest landings, a peer), landing (the landings within
     /// --radius of the point, from its front, over πd²: a peer with standard errors), or
@@ -703,7 +704,8 @@ struct CompareFlags {
     #[arg(long, value_name = "N", default_value = "16384", value_parser = parse_count)]
     reference_spp: u64,
     /// Estimators (comma-separated): auto (the DETP method --method auto picks), raw,
-    /// sphere-cache, disc-embree, disc-bvh, disc-octree (DETP), photon-map, landing (peers). All run
+    /// sphere-cache, box-tree, disc-embree, disc-bvh, disc-octree (DETP), photon-map,
+    /// landing (peers). All run
     /// through the same pipeline on the same photons, with the same direct light by shadow
     /// rays, computed once and timed into each one's seconds.
     #[arg(

@@ -3,6 +3,7 @@
 //! instead of failing half-way. Estimates, not bounds: they follow the structures' sizes
 //! measured by `detp bench irradiance`.
 
+use super::clip::MAX_LEVELS;
 use super::Method;
 use crate::photon::BYTES_PER_SEGMENT;
 use crate::scene::Scene;
@@ -49,16 +50,29 @@ pub struct IndexPlan {
     pub threads: usize,
 }
 
+/// Bytes of a segment in a filtered list ([`super::scan::HeldSegments`]): seven f32 of
+/// the kernel's, an index and an RGB power.
+pub const HELD_SEGMENT_BYTES: f64 = 44.0;
+/// A box-tree thread's lists along its path from the root, in segments of the batch
+/// (measured in docs/benchmarks.md, "The box tree").
+const BOX_TREE_PATH_LISTS: f64 = 4.5;
+
 /// Bytes of a method's own structure.
 pub fn index_bytes(plan: &IndexPlan, scene: &Scene) -> f64 {
     let n = plan.points as f64;
     match plan.method {
         Method::Raw => 0.0,
         // Each thread's chain holds at most all segments at each level, shrinking by Q²
-        // per level for rays spread through the scene: ≤ 1/(1 − Q²) of them, 32 B each.
+        // per level for rays spread through the scene: ≤ 1/(1 − Q²) of them.
         Method::SphereCache => {
-            plan.segments * 32.0 * plan.threads as f64
+            plan.segments * HELD_SEGMENT_BYTES * plan.threads as f64
                 / (1.0 - f64::from(plan.q * plan.q)).max(1e-3)
+        }
+        // Each thread's path from the root holds a list per node, the lists shrinking
+        // down the path, plus a ring sum per disc.
+        Method::BoxTree => {
+            plan.segments * HELD_SEGMENT_BYTES * BOX_TREE_PATH_LISTS * plan.threads as f64
+                + n * (MAX_LEVELS * 24) as f64
         }
         // Measured ≈ 150 B of BVH per disc, plus the 28-byte disc itself.
         Method::DiscEmbree => n * 180.0,

@@ -1,8 +1,9 @@
 //! DETP irradiance (paper §2): the irradiance at a point is the power of all segments that
 //! cross a disc of radius d centred at the point in its tangent plane, over πd².
 //!
-//! Five ways to find the same crossings — `raw` (every segment against every disc), the
-//! `sphere_cache` (§2.2, §4.1), disc indexing (§2.3) in an Embree BVH or in detp's own
+//! Six ways to find the same crossings — `raw` (every segment against every disc), the
+//! `sphere_cache` (§2.2, §4.1) and detp's `box_tree` (its levels around cells of
+//! points instead of one point), disc indexing (§2.3) in an Embree BVH or in detp's own
 //! (`disc_index`, `disc_bvh`) and in the paper's octree (`octree`, §4.2) — all call the
 //! one kernel in
 //! [`crate::geom::disc`], and every disc sums its crossing segments' power in f64 in
@@ -18,6 +19,7 @@
 //! files and prints nothing.
 
 pub mod batches;
+pub mod box_tree;
 pub mod clip;
 pub mod disc_bvh;
 pub mod disc_index;
@@ -50,17 +52,19 @@ pub enum Method {
     DiscEmbree,
     DiscOctree,
     DiscBvh,
+    BoxTree,
     PhotonMap,
     Landing,
 }
 
 impl Method {
-    pub const ALL: [Method; 7] = [
+    pub const ALL: [Method; 8] = [
         Method::Raw,
         Method::SphereCache,
         Method::DiscEmbree,
         Method::DiscOctree,
         Method::DiscBvh,
+        Method::BoxTree,
         Method::PhotonMap,
         Method::Landing,
     ];
@@ -72,6 +76,7 @@ impl Method {
             Method::DiscEmbree => "disc-embree",
             Method::DiscOctree => "disc-octree",
             Method::DiscBvh => "disc-bvh",
+            Method::BoxTree => "box-tree",
             Method::PhotonMap => "photon-map",
             Method::Landing => "landing",
         }
@@ -193,6 +198,7 @@ pub enum IndexReport {
         discs: usize,
         bytes: usize,
     },
+    BoxTree(box_tree::BoxTreeStats),
 }
 
 /// Runs a DETP method on stored rays. `record_pairs` keeps every (segment, disc) crossing
@@ -229,6 +235,7 @@ enum MethodIndex<'a> {
     DiscEmbree(disc_index::DiscIndex),
     DiscBvh(disc_index::DiscIndex),
     DiscOctree(&'a [Disc], octree::Octree),
+    BoxTree(&'a [Disc], box_tree::BoxTree),
 }
 
 impl<'a> BuiltMethod<'a> {
@@ -255,6 +262,7 @@ impl<'a> BuiltMethod<'a> {
                 MethodIndex::DiscOctree(discs, octree::Octree::build(discs, settings.octree_depth))
             }
             Method::DiscBvh => MethodIndex::DiscBvh(disc_index::DiscIndex::native(discs, support)?),
+            Method::BoxTree => MethodIndex::BoxTree(discs, box_tree::BoxTree::build(discs)),
             Method::PhotonMap | Method::Landing => {
                 return Err(EmbreeError::Input(format!(
                     "{method} is not a DETP method; use landing::LandingTree"
@@ -300,6 +308,10 @@ impl<'a> BuiltMethod<'a> {
                     octree::estimate(rays, discs, tree, support, record_pairs),
                     report,
                 )
+            }
+            MethodIndex::BoxTree(discs, tree) => {
+                let (c, stats) = box_tree::estimate(rays, discs, tree, support, record_pairs);
+                (c, IndexReport::BoxTree(stats))
             }
         }
     }

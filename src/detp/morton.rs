@@ -22,6 +22,11 @@ pub fn code(x: u16, y: u16, z: u16) -> u64 {
 
 /// Indices of `points` in Z-order (ties by index, so the order is deterministic).
 pub fn order(points: &[Vec3]) -> Vec<u32> {
+    sorted(points).into_iter().map(|(_, i)| i).collect()
+}
+
+/// `(code, index)` of `points` in Z-order: [`order`] with each point's code.
+pub fn sorted(points: &[Vec3]) -> Vec<(u64, u32)> {
     if points.is_empty() {
         return Vec::new();
     }
@@ -43,7 +48,7 @@ pub fn order(points: &[Vec3]) -> Vec<u32> {
         })
         .collect();
     keyed.sort_unstable();
-    keyed.into_iter().map(|(_, i)| i).collect()
+    keyed
 }
 
 #[cfg(test)]

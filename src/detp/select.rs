@@ -1,10 +1,13 @@
 //! `--method auto` (paper §3, §5): pick the method from r = Δx/d and the number of
 //! segments the sphere cache's innermost sphere would hold, by the zones this program
-//! measured (docs/benchmarks.md): where discs are large against the spacing (r < 0.2), a
-//! segment crosses tens of discs and detp's own disc BVH, which reads a leaf of eight
-//! discs per candidate box, wins; the sphere cache only where they are larger still and
-//! its innermost sphere's segments stay in cache; Embree's disc BVH, which tests one
-//! tight box a disc, for smaller discs.
+//! measured (docs/benchmarks.md, "Where each method wins"): below r = 1 the box tree, which
+//! scans each cell's segments with all of its discs, took the least thread time of every
+//! method (2.4× less than detp's disc BVH at r = 0.15, 2× less than Embree's at r = 0.5);
+//! where its stored batch and lists would not fit in half the memory limit, the streaming
+//! methods as before — detp's own disc BVH where discs are large against the spacing
+//! (r < 0.2; the sphere cache where they are larger still and its innermost sphere's
+//! segments stay in cache) — and Embree's disc BVH, which tests one tight box a disc, for
+//! smaller discs.
 
 use super::Method;
 
@@ -17,6 +20,10 @@ const SPHERE_CACHE_BELOW_R: f32 = 0.03;
 /// Below this r detp's own disc BVH took less thread time than Embree's in every
 /// measured configuration (they tie at r ≈ 0.23 on the Cornell box).
 const NATIVE_BVH_BELOW_R: f32 = 0.2;
+/// Below this r the box tree took the least thread time (Cornell box, 10⁵ points, 2
+/// threads: 0.32× disc-bvh's at r = 0.05 and 0.41× at 0.15, 0.61× disc-embree's at 0.52;
+/// a tie at 1.03 and 1.5× disc-embree's at 2.05).
+const BOX_TREE_BELOW_R: f32 = 1.0;
 
 /// The choice and why.
 #[derive(Debug, Clone, PartialEq)]
@@ -28,8 +35,16 @@ pub struct Choice {
 }
 
 /// Chooses for points spaced `spacing` apart (Δx), discs of radius `radius`, `segments`
-/// segments and a scene of circumscribed radius `scene_radius`, with sphere ratio `q`.
-pub fn choose(spacing: f32, radius: f32, segments: f64, scene_radius: f32, q: f32) -> Choice {
+/// segments and a scene of circumscribed radius `scene_radius`, with sphere ratio `q`;
+/// `box_tree_fits` says whether the box tree's stored batch and lists fit in memory.
+pub fn choose(
+    spacing: f32,
+    radius: f32,
+    segments: f64,
+    scene_radius: f32,
+    q: f32,
+    box_tree_fits: bool,
+) -> Choice {
     let r = if radius > 0.0 {
         spacing / radius
     } else {
@@ -41,7 +56,12 @@ pub fn choose(spacing: f32, radius: f32, segments: f64, scene_radius: f32, q: f3
     let inner_segments =
         segments * f64::from((inner / scene_radius.max(f32::MIN_POSITIVE)).powi(2));
     let fits = inner_segments <= CACHE_SEGMENTS;
-    let (method, reason) = if r < SPHERE_CACHE_BELOW_R && fits {
+    let (method, reason) = if r < BOX_TREE_BELOW_R && box_tree_fits {
+        (
+            Method::BoxTree,
+            format!("r = Δx/d = {r:.3} < {BOX_TREE_BELOW_R}: each cell's segments are scanned by many discs, where the box tree was fastest in every configuration measured"),
+        )
+    } else if r < SPHERE_CACHE_BELOW_R && fits {
         (
             Method::SphereCache,
             format!("r = Δx/d = {r:.3} < {SPHERE_CACHE_BELOW_R}: discs much larger than the spacing, and the innermost sphere's ~{inner_segments:.0} segments fit in cache"),
@@ -67,17 +87,24 @@ mod tests {
 
     #[test]
     fn zones() {
+        let without_box_tree =
+            |spacing, radius, segments| choose(spacing, radius, segments, 7.7, 0.65, false).method;
+        assert_eq!(without_box_tree(0.02, 0.8, 3.5e5), Method::SphereCache);
+        assert_eq!(without_box_tree(0.02, 0.01, 3.5e5), Method::DiscEmbree);
+        assert_eq!(without_box_tree(0.02, 0.15, 3.5e5), Method::DiscBvh);
+        // Huge ray counts push the inner sphere out of cache.
+        assert_eq!(without_box_tree(0.02, 0.8, 1e9), Method::DiscBvh);
+        assert_eq!(without_box_tree(0.02, 0.3, 3.5e5), Method::DiscBvh);
+        // Where the box tree fits, it takes every r below 1.
+        for radius in [0.021, 0.15, 0.8] {
+            assert_eq!(
+                choose(0.02, radius, 3.5e5, 7.7, 0.65, true).method,
+                Method::BoxTree
+            );
+        }
         assert_eq!(
-            choose(0.02, 0.8, 3.5e5, 7.7, 0.65).method,
-            Method::SphereCache
-        );
-        assert_eq!(
-            choose(0.02, 0.01, 3.5e5, 7.7, 0.65).method,
+            choose(0.02, 0.019, 3.5e5, 7.7, 0.65, true).method,
             Method::DiscEmbree
         );
-        assert_eq!(choose(0.02, 0.15, 3.5e5, 7.7, 0.65).method, Method::DiscBvh);
-        // Huge ray counts push the inner sphere out of cache.
-        assert_eq!(choose(0.02, 0.8, 1e9, 7.7, 0.65).method, Method::DiscBvh);
-        assert_eq!(choose(0.02, 0.3, 3.5e5, 7.7, 0.65).method, Method::DiscBvh);
     }
 }

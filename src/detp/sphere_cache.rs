@@ -18,7 +18,7 @@
 //! count, never on the thread count); each run builds its own chain.
 
 use super::clip::{DiscSupport, MAX_LEVELS};
-use super::scan::{scan, SegmentSlices};
+use super::scan::{scan_crossings, HeldSegments, SegmentSlices, Source};
 use super::{morton, Crossings};
 use crate::geom::disc::Disc;
 use crate::photon::RaySet;
@@ -66,116 +66,34 @@ pub fn level_radii(scene_radius: f32, q: f32, d: f32) -> (Vec<f32>, bool) {
     (radii, capped)
 }
 
-/// One level: a sphere and the segments crossing it, as structure of arrays.
+/// One level: a sphere and the segments crossing it.
 #[derive(Default)]
 struct Level {
     centre: Vec3,
     radius: f32,
-    ox: Vec<f32>,
-    oy: Vec<f32>,
-    oz: Vec<f32>,
-    dx: Vec<f32>,
-    dy: Vec<f32>,
-    dz: Vec<f32>,
-    t_end: Vec<f32>,
-    index: Vec<u32>,
+    held: HeldSegments,
 }
 
 impl Level {
-    fn slices(&self) -> SegmentSlices<'_> {
-        SegmentSlices {
-            ox: &self.ox,
-            oy: &self.oy,
-            oz: &self.oz,
-            dx: &self.dx,
-            dy: &self.dy,
-            dz: &self.dz,
-            t_end: &self.t_end,
-        }
-    }
-
-    fn clear(&mut self) {
-        for v in [
-            &mut self.ox,
-            &mut self.oy,
-            &mut self.oz,
-            &mut self.dx,
-            &mut self.dy,
-            &mut self.dz,
-            &mut self.t_end,
-        ] {
-            v.clear();
-        }
-        self.index.clear();
-    }
-
     /// Whether the disc lies inside this sphere.
     fn contains(&self, disc: &Disc) -> bool {
         (disc.centre - self.centre).length() + disc.radius <= self.radius
     }
 
-    /// Fills this level with the segments of `parent` (with their global indices) that
-    /// pass within the padded radius of its sphere.
-    fn filter_from(&mut self, parent: &SegmentSlices, parent_index: Option<&[u32]>) -> u64 {
-        // Compiled for the widest vector instructions present, as the scan is.
-        pulp::Arch::new().dispatch(
-            #[inline(always)]
-            || self.filter_lanes(parent, parent_index),
-        )
-    }
-
-    #[inline(always)]
-    fn filter_lanes(&mut self, parent: &SegmentSlices, parent_index: Option<&[u32]>) -> u64 {
-        self.clear();
+    /// Fills this level with the segments of `source` that pass within the padded radius
+    /// of its sphere.
+    fn filter_from(&mut self, source: Source) -> u64 {
         let (c, r) = (self.centre, self.radius * (1.0 + PAD));
         let r2 = r * r;
-        let mut keep = [0u8; FILTER_LANES];
-        let n = parent.len();
-        let mut base = 0;
-        while base < n {
-            let end = (base + FILTER_LANES).min(n);
-            let m = end - base;
-            let (ox, oy, oz) = (
-                &parent.ox[base..end],
-                &parent.oy[base..end],
-                &parent.oz[base..end],
-            );
-            let (dx, dy, dz, te) = (
-                &parent.dx[base..end],
-                &parent.dy[base..end],
-                &parent.dz[base..end],
-                &parent.t_end[base..end],
-            );
-            let lanes = &mut keep[..m];
-            // Distance from the centre to the segment, branch-free so that it vectorises.
-            for j in 0..m {
-                let (wx, wy, wz) = (ox[j] - c.x, oy[j] - c.y, oz[j] - c.z);
-                let along = (-(wx * dx[j] + wy * dy[j] + wz * dz[j]))
-                    .max(0.0)
-                    .min(te[j]);
-                let (vx, vy, vz) = (wx + along * dx[j], wy + along * dy[j], wz + along * dz[j]);
-                lanes[j] = (vx * vx + vy * vy + vz * vz <= r2) as u8;
-            }
-            for (j, &k) in lanes.iter().enumerate() {
-                if k != 0 {
-                    let i = base + j;
-                    self.ox.push(parent.ox[i]);
-                    self.oy.push(parent.oy[i]);
-                    self.oz.push(parent.oz[i]);
-                    self.dx.push(parent.dx[i]);
-                    self.dy.push(parent.dy[i]);
-                    self.dz.push(parent.dz[i]);
-                    self.t_end.push(parent.t_end[i]);
-                    self.index.push(parent_index.map_or(i as u32, |idx| idx[i]));
-                }
-            }
-            base = end;
-        }
-        n as u64
+        // Distance from the centre to the segment, branch-free so that it vectorises.
+        self.held.keep_from(source, |ox, oy, oz, dx, dy, dz, te| {
+            let (wx, wy, wz) = (ox - c.x, oy - c.y, oz - c.z);
+            let along = (-(wx * dx + wy * dy + wz * dz)).max(0.0).min(te);
+            let (vx, vy, vz) = (wx + along * dx, wy + along * dy, wz + along * dz);
+            vx * vx + vy * vy + vz * vz <= r2
+        })
     }
 }
-
-const FILTER_LANES: usize = 512;
 
 /// Points per parallel run: fixed by the point count alone.
 fn run_length(points: usize) -> usize {
@@ -224,34 +142,40 @@ pub fn estimate(
                         let target = &mut tail[0];
                         target.centre = disc.centre;
                         target.radius = radius;
-                        result.stats.sphere_tests += match head.last() {
-                            Some(parent) => {
-                                target.filter_from(&parent.slices(), Some(&parent.index))
-                            }
-                            None => target.filter_from(&all, None),
-                        };
+                        result.stats.sphere_tests += target.filter_from(match head.last() {
+                            Some(parent) => Source::Held(&parent.held),
+                            None => Source::Batch(rays),
+                        });
                         result.stats.rebuilds += 1;
                     }
                     built = radii.len();
-                    let held: u64 = chain.iter().map(|l| l.index.len() as u64).sum();
+                    let held: u64 = chain.iter().map(|l| l.held.len() as u64).sum();
                     result.stats.peak_chain_segments = result.stats.peak_chain_segments.max(held);
                 }
-                let (slices, index) = match chain.last() {
-                    Some(inner) => (inner.slices(), Some(inner.index.as_slice())),
+                let (slices, held) = match chain.last() {
+                    Some(inner) => (inner.held.slices(), Some(&inner.held)),
                     None => (all, None),
                 };
                 result.tests += slices.len() as u64;
                 let mut power = [DVec3::ZERO; MAX_LEVELS];
                 let mut count = 0u64;
                 let mut list = Vec::new();
-                scan(&slices, disc, |i| {
-                    let s = index.map_or(i, |idx| idx[i] as usize);
-                    let Some(ring) =
-                        support.ring(d as usize, disc, rays.origin(s), rays.direction(s))
-                    else {
+                scan_crossings(&slices, disc, |i, p, r2| {
+                    let Some(ring) = support.ring_at(
+                        d as usize,
+                        disc,
+                        p,
+                        r2,
+                        support.inner_squared(d as usize),
+                        0,
+                    ) else {
                         return;
                     };
-                    power[ring] += rays.power_f64(s);
+                    let (s, segment_power) = match held {
+                        Some(held) => (held.index[i] as usize, held.power[i].as_dvec3()),
+                        None => (i, rays.power_f64(i)),
+                    };
+                    power[ring] += segment_power;
                     count += 1;
                     if record_pairs {
                         list.push(s as u32);

@@ -343,6 +343,10 @@ pub(super) fn index_json(report: Option<IndexReport>) -> serde_json::Value {
             json!({"spheres": s.spheres, "capped": s.capped, "rebuilds": s.rebuilds,
             "sphere_tests": s.sphere_tests, "peak_chain_segments": s.peak_chain_segments})
         }
+        Some(IndexReport::BoxTree(s)) => {
+            json!({"nodes": s.nodes, "leaves": s.leaves, "depth": s.depth,
+            "box_tests": s.box_tests, "peak_path_segments": s.peak_path_segments})
+        }
         Some(IndexReport::DiscEmbree { discs }) => json!({"discs": discs}),
         Some(IndexReport::DiscBvh { discs, bytes }) => {
             json!({"discs": discs, "memory_bytes": bytes})

@@ -348,12 +348,27 @@ fn choose_method(
     stats: &mut Stats,
 ) -> (Method, bool) {
     let spacing = points.mean_spacing();
+    // The box tree stores a batch (or, keeping them, every batch) and filters one batch
+    // at a time into lists: auto takes it only where both fit in half the memory limit.
+    let batch = segments / options.batches as f64;
+    let stored = if keep { segments } else { batch };
+    let box_tree = IndexPlan {
+        method: Method::BoxTree,
+        points: points.len(),
+        segments: batch,
+        radius,
+        octree_depth: options.octree_depth,
+        q: options.q,
+        threads: rayon::current_num_threads(),
+    };
+    let box_tree_bytes = stored * BYTES_PER_SEGMENT as f64 + memory::index_bytes(&box_tree, scene);
     let auto_choice = select::choose(
         spacing,
         radius,
         segments,
         scene.bounding_radius(),
         options.q,
+        box_tree_bytes <= 0.5 * options.memory_limit as f64,
     );
     stats.insert("method_auto".into(), json!(auto_choice.method.name()));
     stats.insert("mean_spacing_m".into(), json!(spacing));
@@ -421,10 +436,15 @@ fn check_plan_memory(
         Method::SphereCache | Method::PhotonMap | Method::Landing => "lower --photons",
         _ => "use fewer points (--samples, --points)",
     };
+    // Only the photon map indexes every batch's segments; the others one batch at a time.
     let plan = IndexPlan {
         method,
         points: discs,
-        segments: held,
+        segments: if method == Method::PhotonMap {
+            segments
+        } else {
+            segments / options.batches as f64
+        },
         radius,
         octree_depth: options.octree_depth,
         q: options.q,

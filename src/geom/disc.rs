@@ -78,8 +78,26 @@ pub fn crosses_soa(
     t_end: f32,
     disc: &Disc,
 ) -> bool {
+    crossing_soa(ox, oy, oz, dx, dy, dz, t_end, disc).0
+}
+
+/// [`crosses_soa`] with the meeting point relative to the centre and its squared distance
+/// from it (the values [`meeting`] gives), from one evaluation.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn crossing_soa(
+    ox: f32,
+    oy: f32,
+    oz: f32,
+    dx: f32,
+    dy: f32,
+    dz: f32,
+    t_end: f32,
+    disc: &Disc,
+) -> (bool, [f32; 3], f32) {
     let (cosine, t, p) = plane_meeting(ox, oy, oz, dx, dy, dz, disc);
-    decides(cosine, t, t_end, squared_length(p), disc.radius)
+    let r2 = squared_length(p);
+    (decides(cosine, t, t_end, r2, disc.radius), p, r2)
 }
 
 /// The kernel's three conditions on [`plane_meeting`]'s cosine and t and the point's

@@ -97,6 +97,12 @@ impl RaySet {
         Vec3::new(self.dir_x[i], self.dir_y[i], self.dir_z[i])
     }
 
+    /// Power of segment `i` (W, RGB).
+    #[inline]
+    pub fn power(&self, i: usize) -> Vec3 {
+        Vec3::new(self.power_r[i], self.power_g[i], self.power_b[i])
+    }
+
     /// Power of segment `i` in f64, as the estimators sum it.
     #[inline]
     pub fn power_f64(&self, i: usize) -> DVec3 {

@@ -342,9 +342,11 @@ impl DiscSupport {
     ) -> Option<usize> {
         // Scaling by 4ˡ is exact in f32, so every method sees the same ring.
         let outer = disc.radius * disc.radius;
+        // r2·4ˡ grows with l, so the levels that hold the crossing are the first ones:
+        // counted without a branch.
         let ring = (1..self.levels)
-            .take_while(|&l| r2 * f32::from(1u16 << (2 * l)) <= outer)
-            .count();
+            .map(|l| usize::from(r2 * f32::from(1u16 << (2 * l)) <= outer))
+            .sum();
         if self.sectors == 0 || r2 <= inner {
             return Some(ring);
         }
