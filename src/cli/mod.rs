@@ -455,8 +455,8 @@ struct EstimationFlags {
     /// (DETP, all the same solution),
     /// photon-map (Jensen's k nearest landings, a peer), landing (the landings within
     /// --radius of the point, from its front, over πd²: a peer with standard errors), or
-    /// auto (a DETP method chosen from r = Δx/d and the sphere cache's inner-sphere size;
-    /// printed with the reason).
+    /// auto (a DETP method chosen from r = Δx/d, the memory the box tree would need and
+    /// the sphere cache's inner-sphere size; printed with the reason).
     #[arg(long, default_value = "auto", value_parser = parse_method)]
     method: detp::estimate::MethodChoice,
     /// Photons to trace (ignored with --rays).

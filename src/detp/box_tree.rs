@@ -166,6 +166,16 @@ impl BoxTree {
     }
 }
 
+impl Drop for BoxTree {
+    /// The threads' spare lists are the size of the run's batches: freed with the tree
+    /// rather than held by the threads for the rest of the process (a batch job's next
+    /// job).
+    fn drop(&mut self) {
+        rayon::broadcast(|_| POOL.with(|pool| pool.borrow_mut().clear()));
+        POOL.with(|pool| pool.borrow_mut().clear());
+    }
+}
+
 /// Where a Z-ordered cell splits: at the first code with the highest bit in which its
 /// first and last codes differ (the codes share every bit above it, so those with the bit
 /// clear come first); in the middle when all codes are equal (points in one cell).
@@ -220,7 +230,8 @@ fn disc_box(disc: &Disc) -> (Vec3, Vec3) {
 
 thread_local! {
     /// Each thread's spare lists: a node takes one and gives it back, so that the arrays
-    /// grow once per thread instead of once per node.
+    /// grow once per thread and run instead of once per node (freeing them after each
+    /// batch took 8–16 % longer, two alternated pairs); a tree frees them when dropped.
     static POOL: std::cell::RefCell<Vec<HeldSegments>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
