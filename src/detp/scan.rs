@@ -1,6 +1,6 @@
 //! The point-major inner loop: one disc against a structure-of-arrays run of segments;
-//! and the lists those runs are filtered into (the sphere cache's levels, the sphere
-//! tree's nodes).
+//! and the lists those runs are filtered into (the sphere cache's levels, the box tree's
+//! nodes).
 //! It evaluates the kernel for a block of lanes into a mask (branch-free, so it
 //! vectorises), then visits the set lanes in order. The loop is compiled for the widest
 //! vector instructions the CPU offers (AVX2 where present, chosen at run time by `pulp`);
