@@ -478,3 +478,35 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn auto_leaves_the_box_tree_for_a_streaming_index_where_its_lists_would_pass_the_memory_limit() {
+    use detp::estimate::{estimate, MethodChoice, Options};
+    let scene = load_scene(&cornell_path());
+    let bvh = bvh(&scene);
+    let pts = points::samples(&scene, 10_000, 4);
+    let run = |memory_limit| {
+        let options = Options {
+            method: MethodChoice::Auto,
+            photons: 2_000_000,
+            memory_limit,
+            ..Options::default()
+        };
+        estimate(&scene, &bvh, &pts, &options, &|_| {}).unwrap()
+    };
+    let roomy = run(Options::default().memory_limit);
+    assert_eq!(roomy.stats["method"], "box-tree");
+    // 64 MB holds the per-point sums (10⁴ points × 6 radii × 16 batches × 24 B = 23 MB)
+    // and a disc BVH, but half of it not the box tree's stored batch and lists (≈ 4·10⁵
+    // segments a batch, 45 B stored and 44 B × 4.5 a thread listed: over 100 MB).
+    let tight = run(64 << 20);
+    let method = tight.stats["method"].as_str().unwrap();
+    assert!(
+        method == "disc-bvh" || method == "disc-embree",
+        "auto chose {method} under a 64 MB limit"
+    );
+    assert!(
+        same_values(&tight, &roomy),
+        "{method} differs from the box tree"
+    );
+}
