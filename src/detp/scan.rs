@@ -6,7 +6,7 @@
 //! vector instructions the CPU offers (AVX2 where present, chosen at run time by `pulp`);
 //! IEEE arithmetic without fused multiply-adds gives every lane width the same answers.
 
-use crate::geom::disc::{crosses_soa, crossing_soa, Disc};
+use crate::geom::disc::{crossing_soa, Disc};
 use crate::photon::RaySet;
 use glam::Vec3;
 
@@ -276,7 +276,7 @@ fn scan_lanes(s: &SegmentSlices, disc: &Disc, mut hit: impl FnMut(usize)) {
         let lanes = &mut mask[..m];
         let mut any = 0u8;
         for j in 0..m {
-            let c = crosses_soa(ox[j], oy[j], oz[j], dx[j], dy[j], dz[j], te[j], disc) as u8;
+            let c = crossing_soa(ox[j], oy[j], oz[j], dx[j], dy[j], dz[j], te[j], disc).0 as u8;
             lanes[j] = c;
             any |= c;
         }

@@ -160,15 +160,9 @@ pub fn estimate(
                 let mut power = [DVec3::ZERO; MAX_LEVELS];
                 let mut count = 0u64;
                 let mut list = Vec::new();
+                let inner = support.inner_squared(d as usize);
                 scan_crossings(&slices, disc, |i, p, r2| {
-                    let Some(ring) = support.ring_at(
-                        d as usize,
-                        disc,
-                        p,
-                        r2,
-                        support.inner_squared(d as usize),
-                        0,
-                    ) else {
+                    let Some(ring) = support.ring_at(d as usize, disc, p, r2, inner, 0) else {
                         return;
                     };
                     let (s, segment_power) = match held {

@@ -64,25 +64,10 @@ pub fn plane_meeting(
     (cosine, t, [cx + t * dx, cy + t * dy, cz + t * dz])
 }
 
-/// Whether the segment crosses the disc (see the module documentation). Scalar inputs so
-/// that structure-of-arrays loops can call it lane by lane.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-pub fn crosses_soa(
-    ox: f32,
-    oy: f32,
-    oz: f32,
-    dx: f32,
-    dy: f32,
-    dz: f32,
-    t_end: f32,
-    disc: &Disc,
-) -> bool {
-    crossing_soa(ox, oy, oz, dx, dy, dz, t_end, disc).0
-}
-
-/// [`crosses_soa`] with the meeting point relative to the centre and its squared distance
-/// from it (the values [`meeting`] gives), from one evaluation.
+/// Whether the segment crosses the disc (see the module documentation), with the meeting
+/// point relative to the centre and its squared distance from it (the values [`meeting`]
+/// gives), from one evaluation. Scalar inputs so that structure-of-arrays loops can call
+/// it lane by lane.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub fn crossing_soa(
@@ -139,10 +124,10 @@ pub fn crossing(origin: Vec3, direction: Vec3, t_end: f32, disc: &Disc) -> Optio
     decides(cosine, t, t_end, r2, disc.radius).then_some((p, r2))
 }
 
-/// [`crosses_soa`] for vector arguments.
+/// [`crossing_soa`]'s decision for vector arguments.
 #[inline(always)]
 pub fn crosses(origin: Vec3, direction: Vec3, t_end: f32, disc: &Disc) -> bool {
-    crosses_soa(
+    crossing_soa(
         origin.x,
         origin.y,
         origin.z,
@@ -152,6 +137,7 @@ pub fn crosses(origin: Vec3, direction: Vec3, t_end: f32, disc: &Disc) -> bool {
         t_end,
         disc,
     )
+    .0
 }
 
 #[cfg(test)]
