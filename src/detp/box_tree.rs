@@ -14,10 +14,12 @@
 //! axis as the disc is: the cells of a wall make flat boxes, which far fewer segments pass
 //! through than through a sphere around them) and by the cone of their normals (a segment
 //! that would arrive at every disc of the cell from behind, which the kernel's front-side
-//! rule refuses, is dropped). A node's segments are its parent's that pass through its box
-//! and its cone, filtered once a batch and never rebuilt, and each
-//! disc of a leaf is scanned against its leaf's segments with the one kernel, in `scan`'s
-//! vectorised loop, its sums in registers.
+//! rule refuses, is dropped). A node's segments are those of the nearest list above it that
+//! pass through its box and its cone, filtered once a batch and never rebuilt — lists are
+//! kept at every other level ([`KEPT_EVERY`]), since writing a list costs more than the
+//! box tests it saves the level below —, and each disc of a leaf is scanned against its
+//! leaf's segments with the one kernel, in `scan`'s vectorised loop, its sums in
+//! registers.
 //!
 //! Exactness: a segment crossing a disc passes through every box and arrives within every
 //! cone that holds the disc, so the leaf's list holds all of its crossings; the boxes are
@@ -40,6 +42,14 @@ use glam::{DVec3, Vec3};
 /// a scan of its list per disc: splitting pays down to a few discs (measured in
 /// docs/benchmarks.md, "The box tree").
 pub const LEAF_DISCS: usize = 16;
+/// Levels from one kept list to the next: a node at a depth that is not a multiple of it
+/// (and the root, whose box and cone hold nearly every segment) keeps no list and hands its
+/// source to its halves, which test their own boxes against it. A box test is a few vector
+/// operations; a kept segment is 44 bytes written and read again, and a binary split
+/// drops only a third or so of its parent's segments, so every level's lists cost more
+/// than the tests they save (1 → 2: 51.6 / 54.4 → 46.6 / 46.1 ns a crossing at 1 / 2
+/// threads, 3: 47.2 / 47.0, docs/benchmarks.md).
+const KEPT_EVERY: u32 = 2;
 /// Segments below which a node's two children are visited on one thread: less work than
 /// a task is worth.
 const PARALLEL_SEGMENTS: usize = 1 << 12;
@@ -268,17 +278,24 @@ type DiscSums = [DVec3; MAX_LEVELS];
 
 impl Query<'_> {
     /// Filters `source`'s segments into `node`'s box, then scans its discs (a leaf) or
-    /// visits its halves; `sums` and `pairs` are the node's discs' share (in Z-order),
-    /// `above` the segments its ancestors' lists hold.
+    /// visits its halves — or, at a level that keeps no list ([`KEPT_EVERY`]), hands
+    /// `source` to its halves; `node` lies at `depth` (the root at 0), `sums` and `pairs`
+    /// are its discs' share (in Z-order), `above` the segments its ancestors' lists hold.
     fn visit(
         &self,
         node: usize,
         source: Source,
         above: u64,
+        depth: u32,
         sums: &mut [DiscSums],
         pairs: Option<&mut [Vec<u32>]>,
     ) -> Counts {
         let cell = &self.tree.nodes[node];
+        if let Some(halves) = cell.children {
+            if !depth.is_multiple_of(KEPT_EVERY) || depth == 0 {
+                return self.visit_halves(source, halves, above, depth, sums, pairs);
+            }
+        }
         let mut held = POOL
             .with(|pool| pool.borrow_mut().pop())
             .unwrap_or_default();
@@ -310,25 +327,25 @@ impl Query<'_> {
         let found = match cell.children {
             None => self.scan_leaf(cell, &held, sums, pairs),
             Some(halves) => {
-                self.visit_halves(Source::Held(&held), halves, cell.first, path, sums, pairs)
+                self.visit_halves(Source::Held(&held), halves, path, depth, sums, pairs)
             }
         };
         POOL.with(|pool| pool.borrow_mut().push(held));
         counts.add(found)
     }
 
-    /// Visits the two halves `low` and `high` of the cell starting at disc `first`, whose
-    /// segments `source` holds.
+    /// Visits the two halves `low` and `high` of the cell at `depth` whose segments
+    /// `source` holds.
     fn visit_halves(
         &self,
         source: Source,
         [low, high]: [usize; 2],
-        first: usize,
         path: u64,
+        depth: u32,
         sums: &mut [DiscSums],
         pairs: Option<&mut [Vec<u32>]>,
     ) -> Counts {
-        let split = self.tree.nodes[low].end - first;
+        let split = self.tree.nodes[low].end - self.tree.nodes[low].first;
         let (low_sums, high_sums) = sums.split_at_mut(split);
         let (low_pairs, high_pairs) = match pairs {
             Some(p) => {
@@ -339,13 +356,13 @@ impl Query<'_> {
         };
         let (a, b) = if source.len() >= PARALLEL_SEGMENTS {
             rayon::join(
-                || self.visit(low, source, path, low_sums, low_pairs),
-                || self.visit(high, source, path, high_sums, high_pairs),
+                || self.visit(low, source, path, depth + 1, low_sums, low_pairs),
+                || self.visit(high, source, path, depth + 1, high_sums, high_pairs),
             )
         } else {
             (
-                self.visit(low, source, path, low_sums, low_pairs),
-                self.visit(high, source, path, high_sums, high_pairs),
+                self.visit(low, source, path, depth + 1, low_sums, low_pairs),
+                self.visit(high, source, path, depth + 1, high_sums, high_pairs),
             )
         };
         a.add(b)
@@ -364,15 +381,12 @@ impl Query<'_> {
         for (k, &d) in self.tree.order[cell.first..cell.end].iter().enumerate() {
             let d = d as usize;
             let disc = &self.discs[d];
-            let (inner, uncut) = (
-                self.support.inner_squared(d),
-                self.support.uncut_sectors(d, disc.radius),
-            );
+            let rings = self.support.rings_of(d, disc);
             let mut list = pairs.as_mut().map(|p| std::mem::take(&mut p[k]));
             let power = &mut sums[k];
             counts.tests += slices.len() as u64;
             scan_crossings(&slices, disc, |i, p, r2| {
-                let Some(ring) = self.support.ring_at(d, disc, p, r2, inner, uncut) else {
+                let Some(ring) = rings.ring(p, r2) else {
                     return;
                 };
                 power[ring] += held.power[i].as_dvec3();
@@ -422,12 +436,14 @@ pub fn estimate(
     };
     let mut sums = vec![[DVec3::ZERO; MAX_LEVELS]; discs.len()];
     let mut pairs = record_pairs.then(|| vec![Vec::new(); discs.len()]);
-    let whole = Source::Batch(rays);
-    // The root's box and cone hold nearly every segment: its halves filter the batch.
-    let counts = match tree.nodes[0].children {
-        Some(halves) => query.visit_halves(whole, halves, 0, 0, &mut sums, pairs.as_deref_mut()),
-        None => query.visit(0, whole, 0, &mut sums, pairs.as_deref_mut()),
-    };
+    let counts = query.visit(
+        0,
+        Source::Batch(rays),
+        0,
+        0,
+        &mut sums,
+        pairs.as_deref_mut(),
+    );
     for (k, &d) in tree.order.iter().enumerate() {
         let first = d as usize * levels;
         out.power[first..first + levels].copy_from_slice(&sums[k][..levels]);

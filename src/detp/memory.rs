@@ -55,7 +55,7 @@ pub struct IndexPlan {
 pub const HELD_SEGMENT_BYTES: f64 = 44.0;
 /// A box-tree thread's lists along its path from the root, in segments of the batch
 /// (measured in docs/benchmarks.md, "The box tree").
-const BOX_TREE_PATH_LISTS: f64 = 4.5;
+const BOX_TREE_PATH_LISTS: f64 = 2.5;
 
 /// Bytes of a method's own structure.
 pub fn index_bytes(plan: &IndexPlan, scene: &Scene) -> f64 {

@@ -1,9 +1,9 @@
 //! `--method auto` (paper §3, §5): pick the method from r = Δx/d and the number of
 //! segments the sphere cache's innermost sphere would hold, by the zones this program
-//! measured (docs/benchmarks.md, "The box tree"): below r = 0.4 the box tree, which scans
-//! each cell's segments with all of its discs, took the least thread time of every method
-//! on the Cornell box, the room and the tree (2.4× less than detp's disc BVH at r = 0.15
-//! on the Cornell box);
+//! measured (docs/benchmarks.md, "The box tree"): below r = 1 the box tree, which scans
+//! each cell's segments with all of its discs, took the least time of every method on
+//! the Cornell box, the room and the tree (3× less than detp's disc BVH at r = 0.15 on the
+//! Cornell box);
 //! where its stored batch and lists would not fit in half the memory limit, the streaming
 //! methods as before — detp's own disc BVH where discs are large against the spacing
 //! (r < 0.2; the sphere cache where they are larger still and its innermost sphere's
@@ -21,14 +21,12 @@ const SPHERE_CACHE_BELOW_R: f32 = 0.03;
 /// Below this r detp's own disc BVH took less thread time than Embree's in every
 /// measured configuration (they tie at r ≈ 0.23 on the Cornell box).
 const NATIVE_BVH_BELOW_R: f32 = 0.2;
-/// Below this r the box tree took the least thread time of every method measured (10⁵
-/// points, 2 threads: on the Cornell box 0.32× disc-bvh's at r = 0.05 and 0.41× at 0.15,
-/// 0.37–0.61× disc-embree's at 0.34 (the main job's lit scene) and 0.52, a tie at 1.03;
-/// in the room 0.65× disc-bvh's at 0.23, at 0.35 1.35× disc-embree's at 2 threads but
-/// 0.67× at 1, and 1.3× at 0.50, its segments longer and passing more cells; on the
-/// tree's vertices 0.59× disc-bvh's at 0.13). Between 0.3 and 0.4 the gains measured are
-/// larger than the losses.
-const BOX_TREE_BELOW_R: f32 = 0.4;
+/// Below this r the box tree took the least time of every method measured (10⁵ points,
+/// wall time at 2 threads, lists kept at every other level: on the Cornell box 0.57× and
+/// 0.86× disc-embree's at r = 0.52 and 1.03, and 1.22× at 2.05; in the room 0.43× at 0.23,
+/// 0.52× at 0.35, 0.59× at 0.50 and a tie at 0.93; on the tree's vertices 0.59× disc-bvh's
+/// at 0.13).
+const BOX_TREE_BELOW_R: f32 = 1.0;
 
 /// The choice and why.
 #[derive(Debug, Clone, PartialEq)]
@@ -100,15 +98,15 @@ mod tests {
         // Huge ray counts push the inner sphere out of cache.
         assert_eq!(without_box_tree(0.02, 0.8, 1e9), Method::DiscBvh);
         assert_eq!(without_box_tree(0.02, 0.3, 3.5e5), Method::DiscBvh);
-        // Where the box tree fits, it takes every r below 0.4.
-        for radius in [0.051, 0.15, 0.8] {
+        // Where the box tree fits, it takes every r below 1.
+        for radius in [0.021, 0.051, 0.15, 0.8] {
             assert_eq!(
                 choose(0.02, radius, 3.5e5, 7.7, 0.65, true).method,
                 Method::BoxTree
             );
         }
         assert_eq!(
-            choose(0.02, 0.049, 3.5e5, 7.7, 0.65, true).method,
+            choose(0.02, 0.019, 3.5e5, 7.7, 0.65, true).method,
             Method::DiscEmbree
         );
     }

@@ -160,9 +160,9 @@ pub fn estimate(
                 let mut power = [DVec3::ZERO; MAX_LEVELS];
                 let mut count = 0u64;
                 let mut list = Vec::new();
-                let inner = support.inner_squared(d as usize);
+                let rings = support.rings_of(d as usize, disc);
                 scan_crossings(&slices, disc, |i, p, r2| {
-                    let Some(ring) = support.ring_at(d as usize, disc, p, r2, inner, 0) else {
+                    let Some(ring) = rings.ring(p, r2) else {
                         return;
                     };
                     let (s, segment_power) = match held {

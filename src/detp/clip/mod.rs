@@ -340,6 +340,38 @@ impl DiscSupport {
         inner: f32,
         uncut: u64,
     ) -> Option<usize> {
+        self.ring_in_frame(index, disc, p, r2, inner, uncut, || {
+            orthonormal_basis(disc.normal)
+        })
+    }
+
+    /// Disc `index` (`disc`) ready for a scan of many segments: what each crossing's ring
+    /// needs, worked out once.
+    pub fn rings_of<'a>(&'a self, index: usize, disc: &'a Disc) -> DiscRings<'a> {
+        DiscRings {
+            support: self,
+            index,
+            disc,
+            inner: self.inner_squared(index),
+            uncut: self.uncut_sectors(index, disc.radius),
+            frame: orthonormal_basis(disc.normal),
+        }
+    }
+
+    /// [`DiscSupport::ring_at`] with the disc's sector frame from `frame`, which must give
+    /// [`orthonormal_basis`] of its normal: the frame the sector rays were cast in.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn ring_in_frame(
+        &self,
+        index: usize,
+        disc: &Disc,
+        p: [f32; 3],
+        r2: f32,
+        inner: f32,
+        uncut: u64,
+        frame: impl FnOnce() -> (Vec3, Vec3),
+    ) -> Option<usize> {
         // Scaling by 4ˡ is exact in f32, so every method sees the same ring.
         let outer = disc.radius * disc.radius;
         // r2·4ˡ grows with l, so the levels that hold the crossing are the first ones:
@@ -350,9 +382,7 @@ impl DiscSupport {
         if self.sectors == 0 || r2 <= inner {
             return Some(ring);
         }
-        // The frame is the one the sector rays were cast in: the same function of the
-        // same normal.
-        let (t, b) = orthonormal_basis(disc.normal);
+        let (t, b) = frame();
         let p = Vec3::from_array(p);
         let k = self.sectors as usize;
         let sector = sector_of(p.dot(t), p.dot(b), k);
@@ -361,6 +391,29 @@ impl DiscSupport {
             return Some(ring);
         }
         (r2 <= self.free_squared[index * k + sector]).then_some(ring)
+    }
+}
+
+/// One disc's support as a scan reads it ([`DiscSupport::rings_of`]).
+pub struct DiscRings<'a> {
+    support: &'a DiscSupport,
+    index: usize,
+    disc: &'a Disc,
+    inner: f32,
+    uncut: u64,
+    frame: (Vec3, Vec3),
+}
+
+impl DiscRings<'_> {
+    /// [`DiscSupport::ring_at`] of a crossing at `p` (relative to the centre), `r2` from
+    /// it. Inlined whole into the caller, so that in a vectorised scan it is compiled with
+    /// the scan's instruction set (its floor an instruction, not a call).
+    #[inline(always)]
+    pub fn ring(&self, p: [f32; 3], r2: f32) -> Option<usize> {
+        let s = self.support;
+        s.ring_in_frame(self.index, self.disc, p, r2, self.inner, self.uncut, || {
+            self.frame
+        })
     }
 }
 
