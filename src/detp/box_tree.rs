@@ -48,7 +48,8 @@ pub const LEAF_DISCS: usize = 16;
 /// operations; a kept segment is 44 bytes written and read again, and a binary split
 /// drops only a third or so of its parent's segments, so every level's lists cost more
 /// than the tests they save (1 → 2: 51.6 / 54.4 → 46.6 / 46.1 ns a crossing at 1 / 2
-/// threads, 3: 47.2 / 47.0, docs/benchmarks.md).
+/// threads; 3: 47.0 / 46.2; one level in three without a list: 47.2 / 47.0;
+/// docs/benchmarks.md).
 const KEPT_EVERY: u32 = 2;
 /// Segments below which a node's two children are visited on one thread: less work than
 /// a task is worth.
