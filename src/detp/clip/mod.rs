@@ -878,6 +878,9 @@ mod tests {
                 let direction = (point - origin).normalize();
                 let want = ring_by_definition(&support, index, disc, origin, direction);
                 assert_eq!(support.ring(index, disc, origin, direction), want);
+                // As a scan reads it, with the frame and uncut sectors worked out once.
+                let (_, _, p, r2) = meeting(origin, direction, disc);
+                assert_eq!(support.rings_of(index, disc).ring(p, r2), want);
                 looked_up += usize::from(at * at > support.inner_squared[index]);
             }
         }
