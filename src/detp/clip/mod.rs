@@ -462,58 +462,91 @@ impl ClipShare {
                 (angle.cos(), angle.sin())
             })
             .collect();
-        let per_disc: Vec<(Vec<f32>, u64)> = owned
-            .par_iter()
-            .map(|disc| {
-                let clipped = clip_disc(disc, scene, bvh, &middles, proofs);
+        let mut free_squared = vec![0.0; owned.len() * k];
+        let rays_cast = free_squared
+            .par_chunks_mut(k)
+            .zip(owned.par_iter())
+            .map_init(Scratch::new, |scratch, (free, disc)| {
+                let rays = clip_disc(disc, scene, bvh, &middles, proofs, scratch, free);
                 progress(1);
-                clipped
+                rays
             })
-            .collect();
+            .sum();
         ClipShare {
             shard,
             sectors: k as u32,
             discs: discs.len(),
             radius: discs.first().map_or(0.0, |d| d.radius),
-            rays_cast: per_disc.iter().map(|(_, rays)| rays).sum(),
-            free_squared: per_disc.into_iter().flat_map(|(free, _)| free).collect(),
+            rays_cast,
+            free_squared,
         }
     }
 }
 
-/// The squared free radius of each sector of `disc`, whose middle directions are
-/// `middles` (cos, sin), and the rays cast.
+/// What clipping one disc needs besides the disc, kept by each worker so that disc after
+/// disc reuses the buffers.
+struct Scratch {
+    near: Neighbourhood,
+    reached: Vec<bool>,
+}
+
+impl Scratch {
+    fn new() -> Scratch {
+        Scratch {
+            near: Neighbourhood::empty(),
+            reached: Vec::new(),
+        }
+    }
+}
+
+/// Writes into `free` the squared free radius of each sector of `disc`, whose middle
+/// directions are `middles` (cos, sin), and returns the rays cast.
 fn clip_disc(
     disc: &Disc,
     scene: &Scene,
     bvh: &TriangleScene,
     middles: &[(f32, f32)],
     proofs: Proofs,
-) -> (Vec<f32>, u64) {
-    let k = middles.len();
+    scratch: &mut Scratch,
+    free: &mut [f32],
+) -> u64 {
     let frame = orthonormal_basis(disc.normal);
     let origin = offset_off_surface(disc.centre, disc.normal, scene.extent());
     let (sin_raise, cos_raise) = RAISE_DEGREES.to_radians().sin_cos();
-    let mut free = Vec::with_capacity(k);
     let mut backs = 0;
     // The covering ray along the normal is always cast.
     let mut rays = 1;
     let near = match proofs {
         Proofs::EveryRayCast => None,
-        Proofs::ProvenRaysSkipped => Some(Neighbourhood::around(scene, bvh, disc, origin, frame)),
+        Proofs::ProvenRaysSkipped => {
+            scratch.near.gather(scene, bvh, disc, origin, frame);
+            scratch
+                .near
+                .sectors_reached(middles.len(), &mut scratch.reached);
+            Some(&scratch.near)
+        }
     };
-    rays += near.as_ref().map_or(0, Neighbourhood::rays_cast);
-    let reached = near.as_ref().map(|near| near.sectors_reached(k));
-    for (s, &(cos, sin)) in middles.iter().enumerate() {
+    rays += near.map_or(0, Neighbourhood::rays_cast);
+    let whole_surface = near.is_some_and(Neighbourhood::surface_under_disc);
+    for (s, (&(cos, sin), sector_free)) in middles.iter().zip(free.iter_mut()).enumerate() {
+        let reached = near.is_none() || scratch.reached[s];
+        if !reached && whole_surface {
+            *sector_free = disc.radius * disc.radius;
+            continue;
+        }
         let along = (cos * frame.0 + sin * frame.1).normalize();
         let mut reach = disc.radius;
-        if reached.as_ref().is_none_or(|reached| reached[s]) {
+        if reached {
             rays += 2;
             if let Some(hit) = bvh.intersect(origin, along, 0.0, disc.radius) {
-                let material = scene.material_of(hit.triangle);
-                let front = scene.triangle_area_normal(hit.triangle).1;
-                if !material.double_sided && front.dot(along) > 0.0 {
-                    backs += 1;
+                // Only a disc whose every sector meets a back is sealed by them, so the
+                // hit's side matters only while every sector before did.
+                if backs == s {
+                    let material = scene.material_of(hit.triangle);
+                    let front = scene.triangle_area_normal(hit.triangle).1;
+                    if !material.double_sided && front.dot(along) > 0.0 {
+                        backs += 1;
+                    }
                 }
                 reach = hit.t.min(disc.radius);
             }
@@ -525,13 +558,13 @@ fn clip_disc(
                 reach = reach.min(hit.t * cos_raise);
             }
         }
-        reach = surface_extent(bvh, origin, disc, along, reach, near.as_ref(), &mut rays);
-        free.push(reach * reach);
+        reach = surface_extent(bvh, origin, disc, along, reach, near, &mut rays);
+        *sector_free = reach * reach;
     }
-    if backs == k || covered_from_behind(scene, bvh, origin, disc.normal) {
+    if backs == middles.len() || covered_from_behind(scene, bvh, origin, disc.normal) {
         free.fill(0.0);
     }
-    (free, rays)
+    rays
 }
 
 /// The sector of `k` that the in-plane direction (x, y) lies in: ⌊(atan2(y, x) + π)·k/2π⌋

@@ -130,6 +130,8 @@ pub(super) struct Neighbourhood {
     origin: Vec3,
     frame: (DVec3, DVec3, DVec3),
     radius: f64,
+    /// The point query's answer, kept to reuse its buffer.
+    ids: Vec<u32>,
     near: Vec<Near>,
     /// The opaque ones less than 60° from the plane, where probes are proven to hit.
     floors: Vec<Floor>,
@@ -145,27 +147,44 @@ pub(super) struct Neighbourhood {
 }
 
 impl Neighbourhood {
-    /// The triangles of `scene` (through `bvh`) within every clipping ray's reach of
-    /// `origin`, the lifted centre of `disc`, in the frame `(t, b)` the rays are cast in.
-    pub(super) fn around(
+    /// An empty neighbourhood, whose buffers [`Neighbourhood::gather`] fills and reuses
+    /// disc after disc.
+    pub(super) fn empty() -> Neighbourhood {
+        Neighbourhood {
+            origin: Vec3::ZERO,
+            frame: (DVec3::X, DVec3::Y, DVec3::Z),
+            radius: 0.0,
+            ids: Vec::new(),
+            near: Vec::new(),
+            floors: Vec::new(),
+            complete: false,
+            rays_cast: 0,
+            floor_under_disc: false,
+            last_floor: Cell::new(0),
+        }
+    }
+
+    /// Becomes the triangles of `scene` (through `bvh`) within every clipping ray's reach
+    /// of `origin`, the lifted centre of `disc`, in the frame `(t, b)` the rays are cast in.
+    pub(super) fn gather(
+        &mut self,
         scene: &Scene,
         bvh: &TriangleScene,
         disc: &Disc,
         origin: Vec3,
         frame: (Vec3, Vec3),
-    ) -> Neighbourhood {
+    ) {
         let lift = (origin - disc.centre).length();
         let magnitude = origin.abs().max_element();
         // Padded for the f32 rounding of Embree's box distances.
         let reach = (disc.radius * QUERY_REACH + 2.0 * lift) * (1.0 + 1e-4) + 1e-5 * magnitude;
-        let mut ids = Vec::new();
-        let complete = bvh.triangles_near(origin, reach, MOST_NEAR, &mut ids);
+        let complete = bvh.triangles_near(origin, reach, MOST_NEAR, &mut self.ids);
         if !complete {
             // Hits need no completeness: the triangle under the centre still proves the
             // probes over it, for one ray.
-            ids = home_triangle(bvh, origin, disc.normal, lift)
-                .into_iter()
-                .collect();
+            self.ids.clear();
+            self.ids
+                .extend(home_triangle(bvh, origin, disc.normal, lift));
         }
         let o = origin.as_dvec3();
         let (t, b, n) = (
@@ -175,7 +194,8 @@ impl Neighbourhood {
         );
         let radius = f64::from(disc.radius);
         let longest_probe = 2.0 * f64::from(lift) + f64::from(SURFACE_DROP) * radius;
-        let mut floors = Vec::new();
+        let floors = &mut self.floors;
+        floors.clear();
         // The query tests boxes of the BVH: a triangle whose own box lies beyond every
         // ray's reach is met by none.
         let beyond = |corners: &[Vec3; 3]| {
@@ -186,54 +206,51 @@ impl Neighbourhood {
             let gap = (low - origin).max(origin - high).max(Vec3::ZERO);
             gap.length() > reach * 1.001
         };
-        let near = ids
-            .iter()
-            .filter_map(|&id| {
-                let corners = scene.triangle_vertices(id);
-                (!beyond(&corners)).then_some((id, corners))
-            })
-            .map(|(id, corners)| {
-                let relative = corners.map(|c| c.as_dvec3() - o);
-                let flat = relative.map(|r| DVec2::new(r.dot(t), r.dot(b)));
-                let heights = relative.map(|r| r.dot(n));
-                let longest = (0..3)
-                    .map(|i| (relative[i] - relative[(i + 1) % 3]).length())
-                    .fold(0.0, f64::max);
-                let magnitude = f64::from(
-                    corners
-                        .iter()
-                        .map(|c| c.abs().max_element())
-                        .fold(magnitude, f32::max),
-                );
-                if scene.material_of(id).alpha_mode == AlphaMode::Opaque {
-                    let normal = (relative[1] - relative[0]).cross(relative[2] - relative[0]);
-                    let cosine = normal.dot(n) / normal.length();
-                    let scale = magnitude + longest + longest_probe;
-                    floors.extend(Floor::of(&flat, &heights, cosine, scale));
-                }
-                Near {
-                    flat,
-                    flat_min: flat[0].min(flat[1]).min(flat[2]),
-                    flat_max: flat[0].max(flat[1]).max(flat[2]),
-                    low: heights[0].min(heights[1]).min(heights[2]),
-                    high: heights[0].max(heights[1]).max(heights[2]),
-                    margin: MISS_MARGIN * (magnitude + longest + 1.5 * radius),
-                }
-            })
-            .collect();
+        self.near.clear();
+        self.near.extend(
+            self.ids
+                .iter()
+                .filter_map(|&id| {
+                    let corners = scene.triangle_vertices(id);
+                    (!beyond(&corners)).then_some((id, corners))
+                })
+                .map(|(id, corners)| {
+                    let relative = corners.map(|c| c.as_dvec3() - o);
+                    let flat = relative.map(|r| DVec2::new(r.dot(t), r.dot(b)));
+                    let heights = relative.map(|r| r.dot(n));
+                    let longest = (0..3)
+                        .map(|i| (relative[i] - relative[(i + 1) % 3]).length())
+                        .fold(0.0, f64::max);
+                    let magnitude = f64::from(
+                        corners
+                            .iter()
+                            .map(|c| c.abs().max_element())
+                            .fold(magnitude, f32::max),
+                    );
+                    if scene.material_of(id).alpha_mode == AlphaMode::Opaque {
+                        let normal = (relative[1] - relative[0]).cross(relative[2] - relative[0]);
+                        let cosine = normal.dot(n) / normal.length();
+                        let scale = magnitude + longest + longest_probe;
+                        floors.extend(Floor::of(&flat, &heights, cosine, scale));
+                    }
+                    Near {
+                        flat,
+                        flat_min: flat[0].min(flat[1]).min(flat[2]),
+                        flat_max: flat[0].max(flat[1]).max(flat[2]),
+                        low: heights[0].min(heights[1]).min(heights[2]),
+                        high: heights[0].max(heights[1]).max(heights[2]),
+                        margin: MISS_MARGIN * (magnitude + longest + 1.5 * radius),
+                    }
+                }),
+        );
         let lift = f64::from(lift);
-        let floor_under_disc = floors.iter().any(|floor| floor.under_disc(radius, lift));
-        Neighbourhood {
-            origin,
-            frame: (t, b, n),
-            radius,
-            near,
-            floors,
-            complete,
-            floor_under_disc,
-            rays_cast: u64::from(!complete),
-            last_floor: Cell::new(0),
-        }
+        self.floor_under_disc = floors.iter().any(|floor| floor.under_disc(radius, lift));
+        self.origin = origin;
+        self.frame = (t, b, n);
+        self.radius = radius;
+        self.complete = complete;
+        self.rays_cast = u64::from(!complete);
+        self.last_floor.set(0);
     }
 
     /// Rays cast to find the triangles.
@@ -243,10 +260,11 @@ impl Neighbourhood {
 
     /// Per sector of `k`: whether its in-plane or raised ray may meet a triangle. False
     /// proves that both meet none (the sector is free to d), true proves nothing.
-    pub(super) fn sectors_reached(&self, k: usize) -> Vec<bool> {
-        let mut reached = vec![!self.complete; k];
+    pub(super) fn sectors_reached(&self, k: usize, reached: &mut Vec<bool>) {
+        reached.clear();
+        reached.resize(k, !self.complete);
         if !self.complete {
-            return reached;
+            return;
         }
         // Both rays stay within d of the centre along the plane, and the raised one,
         // at 45°, rises as far as it goes.
@@ -265,7 +283,7 @@ impl Neighbourhood {
             }
             if distance < 10.0 * m {
                 reached.fill(true);
-                return reached;
+                return;
             }
             // The triangle, apart from the centre, lies within the arc of its corners'
             // directions, less than π wide; padded by the angle its margin subtends.
@@ -288,7 +306,12 @@ impl Neighbourhood {
                 }
             }
         }
-        reached
+    }
+
+    /// Whether one floor surely holds every probe of every sector out to d: the disc
+    /// lies well inside it.
+    pub(super) fn surface_under_disc(&self) -> bool {
+        self.floor_under_disc
     }
 
     /// Whether every probe of the sector along `along` (unit, in the plane) from `first`
