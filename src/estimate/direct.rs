@@ -470,111 +470,187 @@ pub fn direct_irradiance_of_shard(
         extent: scene.extent(),
         partial_coverage: scene.has_partial_coverage(),
     };
-    // (rounds before the first stop, the same where the closed form holds, most rounds,
-    // the relative standard error to stop at).
-    let (min_rounds, min_closed_rounds, max_rounds, target) = match samples {
-        DirectSamples::Auto => (
-            AUTO_MIN_ROUNDS,
-            AUTO_MIN_ROUNDS,
-            AUTO_MAX_ROUNDS,
-            AUTO_RELATIVE_ERROR,
-        ),
-        DirectSamples::Within(target) => (
-            AUTO_MIN_ROUNDS,
-            WITHIN_MIN_CLOSED_ROUNDS,
-            AUTO_MAX_ROUNDS,
-            target,
-        ),
-        DirectSamples::Fixed(n) => {
-            let rounds = n.div_ceil(ROUND).max(2);
-            (rounds, rounds, rounds, AUTO_RELATIVE_ERROR)
-        }
-    };
+    let schedule = Schedule::of(samples);
     let owned: Vec<usize> = shard.points(points.len()).collect();
-    let per_point: Vec<(DVec3, DVec3, u64, u64)> = owned
+    let per_point: Vec<PointDirect> = owned
         .par_iter()
         .map(|&i| {
-            let (p, n) = (points[i], normals[i]);
-            let origin = offset_off_surface(p, n, sampler.extent);
-            let mut rays = 0u64;
-            let mut rng = PhotonRng::for_photon(seed ^ 0x4449_5245_4354, i as u64);
-            let sampled_punctual = sampler.partial_coverage && !scene.lights.is_empty();
-            let exact = if sampled_punctual {
-                DVec3::ZERO
-            } else {
-                sampler.punctual(p, origin, n, 0, &mut rays).as_dvec3()
-            };
-            let (mut mean, mut se, mut taken) = (DVec3::ZERO, DVec3::ZERO, 0u64);
-            let sampled = !sampler.area.is_empty() || sampler.sky.is_some() || sampled_punctual;
-            let closed = (!sampler.area.is_empty() && sampler.area.closed_form)
-                .then(|| sampler.area.unoccluded(p, n, origin.distance(p)));
-            if sampled && max_rounds > 0 {
-                let (mut sum, mut sum2) = (DVec3::ZERO, DVec3::ZERO);
-                let mut visible_share = VisibleShare::default();
-                let mut rounds = 0u32;
-                while rounds < max_rounds {
-                    let (mut e, mut rest) = (DVec3::ZERO, DVec3::ZERO);
-                    let (mut visible, mut unoccluded) = (DVec3::ZERO, DVec3::ZERO);
-                    let cast_before = rays;
-                    if !sampler.area.is_empty() {
-                        (visible, unoccluded) =
-                            sampler.area_round(p, origin, n, &mut rng, &mut rays);
-                        e += visible;
-                    }
-                    let area_rays = rays - cast_before;
-                    if let Some(sky) = &sampler.sky {
-                        let l = sampler.sky_round(sky, origin, n, &mut rng, &mut rays);
-                        e += l;
-                        rest += l;
-                    }
-                    if sampled_punctual {
-                        let l = sampler
-                            .punctual(p, origin, n, rng.bits(), &mut rays)
-                            .as_dvec3();
-                        e += l;
-                        rest += l;
-                    }
-                    sum += e;
-                    sum2 += e * e;
-                    visible_share.add(visible, unoccluded, rest, area_rays);
-                    rounds += 1;
-                    let first_stop = if closed.is_some() {
-                        min_closed_rounds
-                    } else {
-                        min_rounds
-                    };
-                    if rounds >= first_stop {
-                        let (m, s) = match closed {
-                            Some(closed) => visible_share.estimate(closed),
-                            None => {
-                                let k = f64::from(rounds);
-                                let m = sum / k;
-                                let variance = ((sum2 / k - m * m) * (k / (k - 1.0).max(1.0)))
-                                    .max(DVec3::ZERO);
-                                (m, (variance / k).map(f64::sqrt))
-                            }
-                        };
-                        mean = m;
-                        se = s;
-                        if se.element_sum() <= target * m.element_sum() {
-                            break;
-                        }
-                    }
-                }
-                if !sampler.area.is_empty() {
-                    taken = u64::from(rounds * ROUND);
-                }
-            }
+            let rng = PhotonRng::for_photon(seed ^ 0x4449_5245_4354, i as u64);
+            let direct = sampler.at_point(points[i], normals[i], rng, &schedule);
             progress(1);
-            (exact + mean, se, rays, taken)
+            direct
         })
         .collect();
     let mut out = DirectLight::default();
-    for (e, se, rays, taken) in per_point {
-        out.irradiance.push(e);
-        out.standard_error.push(se);
-        out.shadow_rays += rays;
-        out.area_samples += taken;
+    for point in per_point {
+        out.irradiance.push(point.irradiance);
+        out.standard_error.push(point.standard_error);
+        out.shadow_rays += point.shadow_rays;
+        out.area_samples += point.area_samples;
     }
     out
+}
+
+/// When a point's sampling rounds stop.
+struct Schedule {
+    /// Rounds before the first stop.
+    min_rounds: u32,
+    /// The same where the closed form holds.
+    min_closed_rounds: u32,
+    /// Most rounds.
+    max_rounds: u32,
+    /// The relative standard error to stop at.
+    target: f64,
+}
+
+impl Schedule {
+    fn of(samples: DirectSamples) -> Schedule {
+        let (min_rounds, min_closed_rounds, max_rounds, target) = match samples {
+            DirectSamples::Auto => (
+                AUTO_MIN_ROUNDS,
+                AUTO_MIN_ROUNDS,
+                AUTO_MAX_ROUNDS,
+                AUTO_RELATIVE_ERROR,
+            ),
+            DirectSamples::Within(target) => (
+                AUTO_MIN_ROUNDS,
+                WITHIN_MIN_CLOSED_ROUNDS,
+                AUTO_MAX_ROUNDS,
+                target,
+            ),
+            DirectSamples::Fixed(n) => {
+                let rounds = n.div_ceil(ROUND).max(2);
+                (rounds, rounds, rounds, AUTO_RELATIVE_ERROR)
+            }
+        };
+        Schedule {
+            min_rounds,
+            min_closed_rounds,
+            max_rounds,
+            target,
+        }
+    }
+}
+
+/// One point's direct light: irradiance and standard error (W/m²), shadow rays cast and
+/// area samples taken.
+struct PointDirect {
+    irradiance: DVec3,
+    standard_error: DVec3,
+    shadow_rays: u64,
+    area_samples: u64,
+}
+
+/// What the sampled rounds gave: their estimate, its standard error, and the rounds taken.
+struct Rounds {
+    mean: DVec3,
+    se: DVec3,
+    taken: u32,
+}
+
+impl Sampler<'_> {
+    /// The direct light at `p` (normal `n`): the punctual lights exactly where they can be,
+    /// and rounds of samples for what must be sampled, drawn from `rng`.
+    fn at_point(&self, p: Vec3, n: Vec3, mut rng: PhotonRng, schedule: &Schedule) -> PointDirect {
+        let origin = offset_off_surface(p, n, self.extent);
+        let mut rays = 0u64;
+        let sampled_punctual = self.samples_punctual();
+        let exact = if sampled_punctual {
+            DVec3::ZERO
+        } else {
+            self.punctual(p, origin, n, 0, &mut rays).as_dvec3()
+        };
+        let sampled = !self.area.is_empty() || self.sky.is_some() || sampled_punctual;
+        let rounds = (sampled && schedule.max_rounds > 0)
+            .then(|| self.rounds(p, origin, n, &mut rng, schedule, &mut rays));
+        let (mean, se, taken) = match rounds {
+            Some(r) if !self.area.is_empty() => (r.mean, r.se, u64::from(r.taken * ROUND)),
+            Some(r) => (r.mean, r.se, 0),
+            None => (DVec3::ZERO, DVec3::ZERO, 0),
+        };
+        PointDirect {
+            irradiance: exact + mean,
+            standard_error: se,
+            shadow_rays: rays,
+            area_samples: taken,
+        }
+    }
+
+    /// Whether the punctual lights are sampled in the rounds instead of once: some surface
+    /// covers partly, so a shadow ray's answer is random.
+    fn samples_punctual(&self) -> bool {
+        self.partial_coverage && !self.scene.lights.is_empty()
+    }
+
+    /// Rounds of samples of the area emitters, the sky and (where shadow rays answer at
+    /// random) the punctual lights, until the schedule stops them.
+    fn rounds(
+        &self,
+        p: Vec3,
+        origin: Vec3,
+        n: Vec3,
+        rng: &mut PhotonRng,
+        schedule: &Schedule,
+        rays: &mut u64,
+    ) -> Rounds {
+        let sampled_punctual = self.samples_punctual();
+        let closed = (!self.area.is_empty() && self.area.closed_form)
+            .then(|| self.area.unoccluded(p, n, origin.distance(p)));
+        let first_stop = if closed.is_some() {
+            schedule.min_closed_rounds
+        } else {
+            schedule.min_rounds
+        };
+        let (mut mean, mut se) = (DVec3::ZERO, DVec3::ZERO);
+        let (mut sum, mut sum2) = (DVec3::ZERO, DVec3::ZERO);
+        let mut visible_share = VisibleShare::default();
+        let mut rounds = 0u32;
+        while rounds < schedule.max_rounds {
+            let (mut e, mut rest) = (DVec3::ZERO, DVec3::ZERO);
+            let (mut visible, mut unoccluded) = (DVec3::ZERO, DVec3::ZERO);
+            let cast_before = *rays;
+            if !self.area.is_empty() {
+                (visible, unoccluded) = self.area_round(p, origin, n, rng, rays);
+                e += visible;
+            }
+            let area_rays = *rays - cast_before;
+            if let Some(sky) = &self.sky {
+                let l = self.sky_round(sky, origin, n, rng, rays);
+                e += l;
+                rest += l;
+            }
+            if sampled_punctual {
+                let l = self.punctual(p, origin, n, rng.bits(), rays).as_dvec3();
+                e += l;
+                rest += l;
+            }
+            sum += e;
+            sum2 += e * e;
+            visible_share.add(visible, unoccluded, rest, area_rays);
+            rounds += 1;
+            if rounds >= first_stop {
+                (mean, se) = match closed {
+                    Some(closed) => visible_share.estimate(closed),
+                    None => mean_and_se(sum, sum2, rounds),
+                };
+                if se.element_sum() <= schedule.target * mean.element_sum() {
+                    break;
+                }
+            }
+        }
+        Rounds {
+            mean,
+            se,
+            taken: rounds,
+        }
+    }
+}
+
+/// The mean of `rounds` values whose sum and sum of squares are given, and its standard
+/// error.
+fn mean_and_se(sum: DVec3, sum2: DVec3, rounds: u32) -> (DVec3, DVec3) {
+    let k = f64::from(rounds);
+    let m = sum / k;
+    let variance = ((sum2 / k - m * m) * (k / (k - 1.0).max(1.0))).max(DVec3::ZERO);
+    (m, (variance / k).map(f64::sqrt))
 }

@@ -404,179 +404,72 @@ pub fn open_partial_file(path: &Path) -> Result<OpenPartialFile, PartialFileErro
     let io = |e: std::io::Error| fail(format!("cannot read ({e})"));
     let mut f = std::fs::File::open(path).map_err(io)?;
     let size = f.metadata().map_err(io)?.len();
-    let mut header = [0u8; HEADER_BYTES];
-    if size < (HEADER_BYTES + 8) as u64
-        || f.read_exact(&mut header).is_err()
-        || &header[..8] != MAGIC
+    let (header, bytes) = Header::read(&mut f, size).map_err(fail)?;
+    verify_checksum(&mut f, &bytes, size)
+        .map_err(io)?
+        .map_err(fail)?;
+    if header.count == 0
+        || header.index >= header.count
+        || header.batches < 2
+        || header.held as usize > header.batches
     {
-        return Err(fail("not a detp partial file (no DETPPART header)".into()));
-    }
-    let mut c = Cursor {
-        bytes: &header,
-        at: 8,
-    };
-    let version = c.u32();
-    if version != PARTIAL_FILE_VERSION {
         return Err(fail(format!(
-            "partial file version {version}; this detp reads version {PARTIAL_FILE_VERSION}"
+            "shard {}/{} of {} batches holding {} is not a valid part",
+            header.index, header.count, header.batches, header.held
         )));
     }
-    let (index, count, batches) = (c.u32(), c.u32(), c.u32() as usize);
-    let digest = c.u64();
-    let points = c.u64();
-    let held = c.u32() as u64;
-    let flags = c.u32();
-    let levels = c.u32();
-    let reserved = c.u32();
-    let described = c.u64();
-    let shared = flags & 1 != 0;
-    let direct = flags & 2 != 0;
-    let slots = u128::from(points) * u128::from(levels);
-    let owned = if count > 0 && points > u64::from(index) {
-        (points - u64::from(index) - 1) / u64::from(count) + 1
-    } else {
-        0
-    };
-    // Sizes in u128, so that no header, however damaged, overflows them.
-    let expected = HEADER_BYTES as u128
-        + u128::from(described)
-        + u128::from(held) * (4 + 24 * slots)
-        + if shared { 8 * slots } else { 0 }
-        + if direct { 48 * u128::from(owned) } else { 0 }
-        + 8;
-    let levels_valid = (1..=MAX_LEVELS as u32).contains(&levels) && reserved == 0;
-    if expected != u128::from(size) || flags > 7 || !levels_valid {
-        return Err(fail(format!(
-            "damaged or truncated: the header implies {expected} bytes, the file has {size}"
-        )));
-    }
-    let mut hasher = xxhash_rust::xxh3::Xxh3::new();
-    hasher.update(&header);
-    let mut chunk = vec![0u8; CHECK_CHUNK];
-    let mut left = size - HEADER_BYTES as u64 - 8;
-    while left > 0 {
-        let n = left.min(CHECK_CHUNK as u64) as usize;
-        f.read_exact(&mut chunk[..n]).map_err(io)?;
-        hasher.update(&chunk[..n]);
-        left -= n as u64;
-    }
-    let mut tail = [0u8; 8];
-    f.read_exact(&mut tail).map_err(io)?;
-    if hasher.digest().to_le_bytes() != tail {
-        return Err(fail("damaged: the checksum does not match".into()));
-    }
-    if count == 0 || index >= count || batches < 2 || held as usize > batches {
-        return Err(fail(format!(
-            "shard {index}/{count} of {batches} batches holding {held} is not a valid part"
-        )));
-    }
-    let points = points as usize;
-    let levels = levels as usize;
+    let (held, described_bytes) = (header.held, header.described);
     // Everything before the sums, then everything after them.
-    let read_at = |f: &mut std::fs::File, at: u64, n: usize| -> Result<Vec<u8>, PartialFileError> {
+    let mut read_at = |at: u64, n: usize| -> Result<Vec<u8>, PartialFileError> {
         let mut bytes = vec![0u8; n];
         f.seek(SeekFrom::Start(at)).map_err(io)?;
         f.read_exact(&mut bytes).map_err(io)?;
         Ok(bytes)
     };
     let front = read_at(
-        &mut f,
         HEADER_BYTES as u64,
-        described as usize + 4 * held as usize,
+        described_bytes as usize + 4 * held as usize,
     )?;
-    let sums_at = HEADER_BYTES as u64 + described + 4 * held;
-    let back_at = sums_at + held * 24 * slots as u64;
-    let back = read_at(&mut f, back_at, (size - 8 - back_at) as usize)?;
+    let sums_at = HEADER_BYTES as u64 + described_bytes + 4 * held;
+    let back_at = sums_at + held * 24 * header.slots() as u64;
+    let back = read_at(back_at, (size - 8 - back_at) as usize)?;
     let mut c = Cursor {
         bytes: &front,
         at: 0,
     };
-    let text = c.take(described as usize);
+    let text = c.take(described_bytes as usize);
     let d: serde_json::Value =
         serde_json::from_slice(text).map_err(|e| fail(format!("damaged description ({e})")))?;
-    let bad = |what: &str| fail(format!("damaged description: no valid '{what}'"));
-    let command: Vec<String> =
-        serde_json::from_value(d["command"].clone()).map_err(|_| bad("command"))?;
-    let method: Method = d["method"]
-        .as_str()
-        .and_then(|m| m.parse().ok())
-        .ok_or_else(|| bad("method"))?;
-    let object = |key: &str| match &d[key] {
-        serde_json::Value::Object(m) => Ok(m.clone()),
-        _ => Err(bad(key)),
-    };
-    let index_report: Option<(usize, serde_json::Value)> =
-        serde_json::from_value(d["index_report"].clone()).map_err(|_| bad("index_report"))?;
-    let [tests, crossings, photons_traced, segments_traced, stored_segments]: [u64; 5] =
-        serde_json::from_value(d["counts"].clone()).map_err(|_| bad("counts"))?;
-    let counts = PartCounts {
-        tests,
-        crossings,
-        photons_traced,
-        segments_traced,
-        stored_segments,
-    };
+    let described = Described::of(&d)
+        .map_err(|what| fail(format!("damaged description: no valid '{what}'")))?;
     let mut held_batches = Vec::with_capacity(held as usize);
     for _ in 0..held {
         let b = c.u32() as usize;
-        if b >= batches || held_batches.last().is_some_and(|&last| last >= b) {
+        if b >= header.batches || held_batches.last().is_some_and(|&last| last >= b) {
             return Err(fail(format!("batch {b} is out of order or range")));
         }
         held_batches.push(b);
     }
+    let slots = header.points as usize * header.levels as usize;
     let mut c = Cursor {
         bytes: &back,
         at: 0,
     };
-    let shared = shared.then(|| Shared {
-        areas: (0..points * levels).map(|_| c.f64()).collect(),
+    let shared = (header.flags & 1 != 0).then(|| Shared {
+        areas: (0..slots).map(|_| c.f64()).collect(),
     });
-    let direct = direct.then(|| {
-        let [shadow_rays, area_samples]: [u64; 2] =
-            serde_json::from_value(d["direct_counts"].clone()).unwrap_or([0, 0]);
-        DirectLight {
-            irradiance: c.vectors(owned as usize),
-            standard_error: c.vectors(owned as usize),
-            shadow_rays,
-            area_samples,
-        }
+    let owned = header.owned() as usize;
+    let direct = (header.flags & 2 != 0).then(|| DirectLight {
+        irradiance: c.vectors(owned),
+        standard_error: c.vectors(owned),
+        shadow_rays: described.direct_counts[0],
+        area_samples: described.direct_counts[1],
     });
-    let part = Partial {
-        shard: Shard { index, count },
-        batches,
-        photons: d["photons"].as_u64().ok_or_else(|| bad("photons"))?,
-        points,
-        method,
-        radius: d["radius_m"].as_f64().ok_or_else(|| bad("radius_m"))? as f32,
-        levels,
-        photon_power: serde_json::from_value::<[f64; 3]>(d["photon_power_w"].clone())
-            .map(DVec3::from_array)
-            .map_err(|_| bad("photon_power_w"))?,
-        rule: if flags & 4 != 0 {
-            RadiusRule::PerPoint
-        } else {
-            RadiusRule::Fixed
-        },
-        streamed: d["streamed"].as_bool().ok_or_else(|| bad("streamed"))?,
-        from_ray_file: d["from_ray_file"]
-            .as_bool()
-            .ok_or_else(|| bad("from_ray_file"))?,
-        kernels: d["kernels"]
-            .as_str()
-            .ok_or_else(|| bad("kernels"))?
-            .to_string(),
-        notes: serde_json::from_value(d["notes"].clone()).map_err(|_| bad("notes"))?,
-        setup_stats: object("setup_stats")?,
-        counts,
-        index_report,
-        phases: object("phases")?,
-        shared,
-        direct,
-        sums: Vec::new(),
-    };
+    let command = described.command.clone();
+    let part = described.into_part(&header, shared, direct);
     Ok(OpenPartialFile {
         file: PartialFile {
-            digest,
+            digest: header.digest,
             command,
             part,
         },
@@ -584,6 +477,218 @@ pub fn open_partial_file(path: &Path) -> Result<OpenPartialFile, PartialFileErro
         path: path.to_path_buf(),
         sums_at,
     })
+}
+
+/// A partial file's fixed-size header, checked against the file's size.
+struct Header {
+    index: u32,
+    count: u32,
+    batches: usize,
+    digest: u64,
+    points: u64,
+    held: u64,
+    flags: u32,
+    levels: u32,
+    /// Bytes of the JSON description.
+    described: u64,
+}
+
+impl Header {
+    /// Reads the header of a file of `size` bytes and checks that the rest of the file is
+    /// as long as it says: the header and its bytes, or what is wrong.
+    fn read(f: &mut std::fs::File, size: u64) -> Result<(Header, [u8; HEADER_BYTES]), String> {
+        use std::io::Read;
+        let mut bytes = [0u8; HEADER_BYTES];
+        if size < (HEADER_BYTES + 8) as u64
+            || f.read_exact(&mut bytes).is_err()
+            || &bytes[..8] != MAGIC
+        {
+            return Err("not a detp partial file (no DETPPART header)".into());
+        }
+        let mut c = Cursor {
+            bytes: &bytes,
+            at: 8,
+        };
+        let version = c.u32();
+        if version != PARTIAL_FILE_VERSION {
+            return Err(format!(
+                "partial file version {version}; this detp reads version {PARTIAL_FILE_VERSION}"
+            ));
+        }
+        let header = Header {
+            index: c.u32(),
+            count: c.u32(),
+            batches: c.u32() as usize,
+            digest: c.u64(),
+            points: c.u64(),
+            held: u64::from(c.u32()),
+            flags: c.u32(),
+            levels: c.u32(),
+            described: 0,
+        };
+        let reserved = c.u32();
+        let header = Header {
+            described: c.u64(),
+            ..header
+        };
+        let (shared, direct) = (header.flags & 1 != 0, header.flags & 2 != 0);
+        let slots = header.slots();
+        // Sizes in u128, so that no header, however damaged, overflows them.
+        let expected = HEADER_BYTES as u128
+            + u128::from(header.described)
+            + u128::from(header.held) * (4 + 24 * slots)
+            + if shared { 8 * slots } else { 0 }
+            + if direct {
+                48 * u128::from(header.owned())
+            } else {
+                0
+            }
+            + 8;
+        let levels_valid = (1..=MAX_LEVELS as u32).contains(&header.levels) && reserved == 0;
+        if expected != u128::from(size) || header.flags > 7 || !levels_valid {
+            return Err(format!(
+                "damaged or truncated: the header implies {expected} bytes, the file has {size}"
+            ));
+        }
+        Ok((header, bytes))
+    }
+
+    /// Ring sums per batch: points × levels.
+    fn slots(&self) -> u128 {
+        u128::from(self.points) * u128::from(self.levels)
+    }
+
+    /// Points this shard owns (its direct light's).
+    fn owned(&self) -> u64 {
+        if self.count > 0 && self.points > u64::from(self.index) {
+            (self.points - u64::from(self.index) - 1) / u64::from(self.count) + 1
+        } else {
+            0
+        }
+    }
+}
+
+/// Checks a file's trailing checksum over all bytes before it, reading it through a chunk
+/// at a time after its `header`: `Ok(Err(problem))` when it does not match.
+fn verify_checksum(
+    f: &mut std::fs::File,
+    header: &[u8; HEADER_BYTES],
+    size: u64,
+) -> std::io::Result<Result<(), String>> {
+    use std::io::Read;
+    let mut hasher = xxhash_rust::xxh3::Xxh3::new();
+    hasher.update(header);
+    let mut chunk = vec![0u8; CHECK_CHUNK];
+    let mut left = size - HEADER_BYTES as u64 - 8;
+    while left > 0 {
+        let n = left.min(CHECK_CHUNK as u64) as usize;
+        f.read_exact(&mut chunk[..n])?;
+        hasher.update(&chunk[..n]);
+        left -= n as u64;
+    }
+    let mut tail = [0u8; 8];
+    f.read_exact(&mut tail)?;
+    if hasher.digest().to_le_bytes() != tail {
+        return Ok(Err("damaged: the checksum does not match".into()));
+    }
+    Ok(Ok(()))
+}
+
+/// What a partial file's JSON description holds.
+struct Described {
+    command: Vec<String>,
+    method: Method,
+    photons: u64,
+    radius: f32,
+    photon_power: DVec3,
+    streamed: bool,
+    from_ray_file: bool,
+    kernels: String,
+    notes: Vec<String>,
+    setup_stats: serde_json::Map<String, serde_json::Value>,
+    counts: PartCounts,
+    index_report: Option<(usize, serde_json::Value)>,
+    phases: serde_json::Map<String, serde_json::Value>,
+    direct_counts: [u64; 2],
+}
+
+impl Described {
+    /// The part the description and `header` describe, holding `shared` and `direct`
+    /// and no sums yet.
+    fn into_part(
+        self,
+        header: &Header,
+        shared: Option<Shared>,
+        direct: Option<DirectLight>,
+    ) -> Partial {
+        Partial {
+            shard: Shard {
+                index: header.index,
+                count: header.count,
+            },
+            batches: header.batches,
+            photons: self.photons,
+            points: header.points as usize,
+            method: self.method,
+            radius: self.radius,
+            levels: header.levels as usize,
+            photon_power: self.photon_power,
+            rule: if header.flags & 4 != 0 {
+                RadiusRule::PerPoint
+            } else {
+                RadiusRule::Fixed
+            },
+            streamed: self.streamed,
+            from_ray_file: self.from_ray_file,
+            kernels: self.kernels,
+            notes: self.notes,
+            setup_stats: self.setup_stats,
+            counts: self.counts,
+            index_report: self.index_report,
+            phases: self.phases,
+            shared,
+            direct,
+            sums: Vec::new(),
+        }
+    }
+
+    /// The description's fields, or the name of the first one missing or malformed.
+    fn of(d: &serde_json::Value) -> Result<Described, &'static str> {
+        let object = |key: &'static str| match &d[key] {
+            serde_json::Value::Object(m) => Ok(m.clone()),
+            _ => Err(key),
+        };
+        let [tests, crossings, photons_traced, segments_traced, stored_segments]: [u64; 5] =
+            serde_json::from_value(d["counts"].clone()).map_err(|_| "counts")?;
+        Ok(Described {
+            command: serde_json::from_value(d["command"].clone()).map_err(|_| "command")?,
+            method: d["method"]
+                .as_str()
+                .and_then(|m| m.parse().ok())
+                .ok_or("method")?,
+            photons: d["photons"].as_u64().ok_or("photons")?,
+            radius: d["radius_m"].as_f64().ok_or("radius_m")? as f32,
+            photon_power: serde_json::from_value::<[f64; 3]>(d["photon_power_w"].clone())
+                .map(DVec3::from_array)
+                .map_err(|_| "photon_power_w")?,
+            streamed: d["streamed"].as_bool().ok_or("streamed")?,
+            from_ray_file: d["from_ray_file"].as_bool().ok_or("from_ray_file")?,
+            kernels: d["kernels"].as_str().ok_or("kernels")?.to_string(),
+            notes: serde_json::from_value(d["notes"].clone()).map_err(|_| "notes")?,
+            setup_stats: object("setup_stats")?,
+            counts: PartCounts {
+                tests,
+                crossings,
+                photons_traced,
+                segments_traced,
+                stored_segments,
+            },
+            index_report: serde_json::from_value(d["index_report"].clone())
+                .map_err(|_| "index_report")?,
+            phases: object("phases")?,
+            direct_counts: serde_json::from_value(d["direct_counts"].clone()).unwrap_or([0, 0]),
+        })
+    }
 }
 
 #[cfg(test)]
