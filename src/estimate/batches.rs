@@ -10,11 +10,13 @@ use super::partial::{PartCounts, Partial, Shard, Shared};
 use super::plan::{auto_k, KeptRays, Plan, AUTO_K_AT_1E6};
 use super::{Estimate, EstimateError, Neighbours, Options, Progress};
 use crate::detp::batches::{self, BatchSums};
+use crate::detp::clip::DiscSupport;
 use crate::detp::landing::LandingTree;
 use crate::detp::photon_map::PhotonMap;
 use crate::detp::points::Points;
 use crate::detp::{disc_index, BuiltMethod, Method, MethodSettings};
 use crate::embree::TriangleScene;
+use crate::geom::disc::Disc;
 use crate::photon::{trace_subset_into, RaySet, TraceStats};
 use crate::scene::Scene;
 use glam::DVec3;
@@ -153,25 +155,7 @@ fn stored_batches(
     advance: &(dyn Fn(u64) + Sync),
     kept: &mut Vec<RaySet>,
 ) -> Result<(), EstimateError> {
-    let built = if plan.method == Method::Landing {
-        None
-    } else {
-        let method_settings = MethodSettings {
-            q: options.q,
-            octree_depth: options.octree_depth,
-            scene_radius: scene.bounding_radius(),
-        };
-        Some(
-            BuiltMethod::build(
-                plan.method,
-                &plan.discs,
-                &plan.support,
-                &method_settings,
-                bvh.device(),
-            )
-            .map_err(|e| EstimateError::Internal(e.to_string()))?,
-        )
-    };
+    let built = built_method(plan.method, &plan.discs, &plan.support, scene, bvh, options)?;
     plan.phases.lap("index_build_seconds");
     // One store for every batch: its pages are the system's to provide once, not once a
     // batch.
@@ -195,25 +179,7 @@ fn stored_batches(
             }
         };
         run.counts.stored_segments += rays.len() as u64;
-        let power = match &built {
-            Some(built) => {
-                let (c, r) = built.query(rays, false);
-                run.counts.tests += c.tests;
-                run.counts.crossings += c.crossings;
-                run.index_report = Some((b, index_json(Some(r))));
-                c.power
-            }
-            None => {
-                let (power, counted) = LandingTree::build(rays).power_within(
-                    rays,
-                    &points.positions,
-                    &points.normals,
-                    plan.radius,
-                );
-                run.counts.crossings += counted;
-                power
-            }
-        };
+        let power = batch_power(built.as_ref(), rays, points, plan.radius, b, run);
         if plan.keep_rays && plan.file_rays.is_none() {
             kept.push(std::mem::take(&mut batch));
         }
@@ -225,6 +191,60 @@ fn stored_batches(
         run.index_report = Some((0, index_json(None)));
     }
     Ok(())
+}
+
+/// `method` built over the `discs` and their `support`; `None` for the landing peer,
+/// which builds its tree per batch.
+fn built_method<'a>(
+    method: Method,
+    discs: &'a [Disc],
+    support: &'a DiscSupport,
+    scene: &Scene,
+    bvh: &TriangleScene,
+    options: &Options,
+) -> Result<Option<BuiltMethod<'a>>, EstimateError> {
+    if method == Method::Landing {
+        return Ok(None);
+    }
+    let method_settings = MethodSettings {
+        q: options.q,
+        octree_depth: options.octree_depth,
+        scene_radius: scene.bounding_radius(),
+    };
+    BuiltMethod::build(method, discs, support, &method_settings, bvh.device())
+        .map(Some)
+        .map_err(|e| EstimateError::Internal(e.to_string()))
+}
+
+/// Batch `b`'s power in every point's rings, from its `rays`: by the built method, or by
+/// the landings within `radius` where there is none; its counts go into `run`.
+fn batch_power(
+    built: Option<&BuiltMethod<'_>>,
+    rays: &RaySet,
+    points: &Points,
+    radius: f32,
+    b: usize,
+    run: &mut BatchRun,
+) -> Vec<DVec3> {
+    match built {
+        Some(built) => {
+            let (c, r) = built.query(rays, false);
+            run.counts.tests += c.tests;
+            run.counts.crossings += c.crossings;
+            run.index_report = Some((b, index_json(Some(r))));
+            c.power
+        }
+        None => {
+            let (power, counted) = LandingTree::build(rays).power_within(
+                rays,
+                &points.positions,
+                &points.normals,
+                radius,
+            );
+            run.counts.crossings += counted;
+            power
+        }
+    }
 }
 
 fn into_partial(
@@ -268,19 +288,14 @@ fn into_partial(
 
 /// The photon map: k nearest landings over all batches at once (they do not add up
 /// over batches, so this estimator has no standard error of its own and no shards).
-pub(super) fn photon_map(
-    plan: &mut Plan,
-    points: &Points,
+/// Every batch's segments in one set (traced, or the ray file's), and what tracing them
+/// took.
+fn every_batch(
+    plan: &Plan,
     options: &Options,
-    progress: &(dyn Fn(Progress) + Sync),
-) -> Estimate {
+    advance: &(dyn Fn(u64) + Sync),
+) -> (RaySet, TraceStats) {
     let mut traced = TraceStats::default();
-    progress(Progress::Begin {
-        phase: "tracing and estimating",
-        total: plan.photons,
-        unit: "photons",
-    });
-    let advance = |n: u64| progress(Progress::Advance(n));
     let mut all = RaySet::default();
     let mut batch = RaySet::default();
     for b in 0..options.batches {
@@ -292,7 +307,7 @@ pub(super) fn photon_map(
                     &plan.settings,
                     batches::subset(b, options.batches),
                     plan.depth_from,
-                    &advance,
+                    advance,
                     &mut batch,
                 ));
                 &batch
@@ -300,11 +315,12 @@ pub(super) fn photon_map(
         };
         all.append(rays);
     }
-    progress(Progress::End);
-    plan.phases.lap("trace_seconds");
-    let map = PhotonMap::build(&all);
-    plan.phases.lap("index_build_seconds");
-    let k = match options.k {
+    (all, traced)
+}
+
+/// The photon map's k: as asked, or from the photon count (noted in the run).
+fn neighbours(plan: &mut Plan, options: &Options) -> usize {
+    match options.k {
         Neighbours::Fixed(k) => k,
         Neighbours::Auto => {
             let k = auto_k(plan.photons);
@@ -314,7 +330,26 @@ pub(super) fn photon_map(
             ));
             k
         }
-    };
+    }
+}
+
+pub(super) fn photon_map(
+    plan: &mut Plan,
+    points: &Points,
+    options: &Options,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Estimate {
+    progress(Progress::Begin {
+        phase: "tracing and estimating",
+        total: plan.photons,
+        unit: "photons",
+    });
+    let (all, traced) = every_batch(plan, options, &|n| progress(Progress::Advance(n)));
+    progress(Progress::End);
+    plan.phases.lap("trace_seconds");
+    let map = PhotonMap::build(&all);
+    plan.phases.lap("index_build_seconds");
+    let k = neighbours(plan, options);
     let mut e = map.irradiance(&all, &points.positions, &points.normals, k);
     plan.phases.lap("query_seconds");
     let mut stats = std::mem::take(&mut plan.stats);

@@ -179,25 +179,9 @@ pub fn read_clip_file(path: &Path) -> Result<ClipFile, ClipFileError> {
     let share = if sectors == 0 {
         None
     } else {
-        let k = sectors as usize;
-        let free = radius * radius;
         let owned = (index as u64..discs).step_by(count as usize).count();
-        // Every owned disc takes at least its mask: a count the file cannot hold is
-        // refused before anything that large is allocated.
-        if (owned as u128) * (k.div_ceil(8) as u128) > body.len() as u128 {
-            return Err(damaged());
-        }
-        let mut free_squared = Vec::with_capacity(owned * k);
-        for _ in 0..owned {
-            let mask = r.take(k.div_ceil(8)).ok_or_else(damaged)?.to_vec();
-            for s in 0..k {
-                if mask[s / 8] & (1 << (s % 8)) != 0 {
-                    free_squared.push(f32::from_bits(r.u32().ok_or_else(damaged)?));
-                } else {
-                    free_squared.push(free);
-                }
-            }
-        }
+        let free_squared =
+            read_free_squared(&mut r, owned, sectors as usize, radius).ok_or_else(damaged)?;
         Some(ClipShare {
             shard: (index, count),
             sectors,
@@ -219,6 +203,30 @@ pub fn read_clip_file(path: &Path) -> Result<ClipFile, ClipFileError> {
         share,
         description,
     })
+}
+
+/// The squared free radii of `owned` discs of `k` sectors, each disc a mask of the sectors
+/// stored and their values (the others are free to `radius`); `None` where the counts
+/// run past the file's end.
+fn read_free_squared(r: &mut Reader, owned: usize, k: usize, radius: f32) -> Option<Vec<f32>> {
+    // Every owned disc takes at least its mask: a count the file cannot hold is refused
+    // before anything that large is allocated.
+    if (owned as u128) * (k.div_ceil(8) as u128) > (r.bytes.len() - r.at) as u128 {
+        return None;
+    }
+    let free = radius * radius;
+    let mut free_squared = Vec::with_capacity(owned * k);
+    for _ in 0..owned {
+        let mask = r.take(k.div_ceil(8))?.to_vec();
+        for s in 0..k {
+            if mask[s / 8] & (1 << (s % 8)) != 0 {
+                free_squared.push(f32::from_bits(r.u32()?));
+            } else {
+                free_squared.push(free);
+            }
+        }
+    }
+    Some(free_squared)
 }
 
 /// The description a clip file records: the command and the stage's statistics.

@@ -410,6 +410,28 @@ fn check_plan_memory(
     options: &Options,
     stats: &mut Stats,
 ) -> Result<(), EstimateError> {
+    let ray_bytes = check_ray_memory(method, stream, keep, segments, options)?;
+    let index_bytes = check_index_memory(method, discs, radius, segments, scene, options)?;
+    let sums_bytes = check_sums_memory(discs, levels, options)?;
+    stats.insert(
+        "planned_memory_bytes".into(),
+        json!({"rays": ray_bytes, "index": index_bytes, "sums": sums_bytes}),
+    );
+    Ok(())
+}
+
+/// The bytes of the rays a run stores (none where it streams them or reads a ray file),
+/// checked against the limit.
+fn check_ray_memory(
+    method: Method,
+    stream: bool,
+    keep: bool,
+    segments: f64,
+    options: &Options,
+) -> Result<f64, EstimateError> {
+    if stream || from_rays(options) {
+        return Ok(0.0);
+    }
     // Batches are traced one at a time (the photon map, and a run keeping its rays, keep
     // them all).
     let held = if method == Method::PhotonMap || keep {
@@ -417,20 +439,25 @@ fn check_plan_memory(
     } else {
         segments / options.batches as f64
     };
-    let from_file = from_rays(options);
-    let ray_bytes = if stream || from_file {
-        0.0
-    } else {
-        held * BYTES_PER_SEGMENT as f64
-    };
-    if !stream && !from_file {
-        check_memory(
-            &format!("storing the rays of {} photons", options.photons),
-            ray_bytes,
-            options.memory_limit,
-            "lower --photons, or use --method disc-bvh or disc-embree, which stream rays instead of storing them",
-        )?;
-    }
+    let ray_bytes = held * BYTES_PER_SEGMENT as f64;
+    check_memory(
+        &format!("storing the rays of {} photons", options.photons),
+        ray_bytes,
+        options.memory_limit,
+        "lower --photons, or use --method disc-bvh or disc-embree, which stream rays instead of storing them",
+    )?;
+    Ok(ray_bytes)
+}
+
+/// The bytes of `method`'s index over `discs` discs, checked against the limit.
+fn check_index_memory(
+    method: Method,
+    discs: usize,
+    radius: f32,
+    segments: f64,
+    scene: &Scene,
+    options: &Options,
+) -> Result<f64, EstimateError> {
     let index_advice = match method {
         Method::DiscOctree => "lower --depth or --radius, or use --method disc-embree",
         Method::SphereCache | Method::PhotonMap | Method::Landing => "lower --photons",
@@ -457,7 +484,12 @@ fn check_plan_memory(
         options.memory_limit,
         index_advice,
     )?;
-    // Every batch's ring sums are kept until the end: the selection pairs them.
+    Ok(index_bytes)
+}
+
+/// The bytes of every batch's ring sums, kept until the end (the selection pairs them),
+/// checked against the limit and the crossing slots' 2³².
+fn check_sums_memory(discs: usize, levels: usize, options: &Options) -> Result<f64, EstimateError> {
     let sums_bytes = (discs * levels * options.batches * 24) as f64;
     check_memory(
         &format!(
@@ -476,11 +508,7 @@ fn check_plan_memory(
             "{discs} points at {levels} radii are more than 2³² crossing slots; use fewer points"
         )));
     }
-    stats.insert(
-        "planned_memory_bytes".into(),
-        json!({"rays": ray_bytes, "index": index_bytes, "sums": sums_bytes}),
-    );
-    Ok(())
+    Ok(sums_bytes)
 }
 
 /// Each disc's support at `levels` nested radii: clipped by the geometry around it (the
