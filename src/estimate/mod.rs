@@ -48,6 +48,7 @@ mod batches;
 pub mod clip_file;
 pub mod direct;
 mod finish;
+pub mod near;
 pub mod partial;
 mod plan;
 pub mod radius;
@@ -164,6 +165,9 @@ pub struct Options {
     /// An earlier run's rays, counted instead of tracing: the same photons, radius and
     /// batches as that run (the same options but the points).
     pub kept_rays: Option<KeptRays>,
+    /// Paths to trace at each point with other geometry within the outer radius, combined
+    /// with its DETP value ([`near`]); 0: none.
+    pub near_paths: u32,
 }
 
 /// The most photon batches a run may have.
@@ -190,6 +194,7 @@ impl Default for Options {
             batches: BATCHES,
             keep_rays: false,
             kept_rays: None,
+            near_paths: 0,
         }
     }
 }
@@ -372,6 +377,12 @@ pub fn estimate_with_direct(
         None,
         progress,
     )?;
+    if options.near_paths > 0 && matches!(plan.method, Method::PhotonMap | Method::Landing) {
+        return Err(EstimateError::Input(format!(
+            "--near-paths combines the paths with a DETP method's error bars; --method {} states none",
+            plan.method
+        )));
+    }
     if plan.method == Method::PhotonMap {
         return Ok(batches::photon_map(&mut plan, points, options, progress));
     }
@@ -379,6 +390,7 @@ pub fn estimate_with_direct(
         batches::trace_batches(plan, scene, bvh, points, options, Shard::WHOLE, progress)?;
     let mut estimate = finish(std::slice::from_ref(&part))?;
     estimate.kept_rays = kept;
+    near::add_paths(&mut estimate, scene, bvh, points, options, progress);
     Ok(estimate)
 }
 
@@ -418,6 +430,11 @@ pub fn clip_shard(
 
 /// Refuses the options a sharded run cannot have.
 fn check_shardable(options: &Options, shard: Shard) -> Result<(), EstimateError> {
+    if options.near_paths > 0 {
+        return Err(EstimateError::Input(
+            "--near-paths path-traces its points once the run's estimates are known, which a merge does not do: run without --shard".into(),
+        ));
+    }
     if options.target_error.is_some() {
         return Err(EstimateError::Input(
             "--target-error stops after the batches that reach it, which a shard cannot know ahead of the others: run without --shard, or give --photons instead".into(),

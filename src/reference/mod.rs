@@ -129,16 +129,29 @@ pub fn irradiance(
     settings: &ReferenceSettings,
     progress: &(dyn Fn(u64) + Sync),
 ) -> ReferenceResult {
+    let indices: Vec<u64> = (0..points.len() as u64).collect();
+    irradiance_of_indices(scene, bvh, points, normals, &indices, settings, progress)
+}
+
+/// [`irradiance`] at points that are the `indices`-th of a larger set: each point's
+/// paths depend only on the seed and its index there, so a subset of the points reads
+/// as the whole set does at them.
+pub fn irradiance_of_indices(
+    scene: &Scene,
+    bvh: &TriangleScene,
+    points: &[Vec3],
+    normals: &[Vec3],
+    indices: &[u64],
+    settings: &ReferenceSettings,
+    progress: &(dyn Fn(u64) + Sync),
+) -> ReferenceResult {
     let tracer = PathTracer::new(scene, bvh);
     let per_point: Vec<(DVec3, DVec3, Tail)> = points
         .par_iter()
         .zip(normals)
-        .enumerate()
-        .map(|(i, (p, n))| {
-            let key = settings.seed
-                ^ (i as u64)
-                    .wrapping_mul(0xA24B_AED4_963E_E407)
-                    .rotate_left(17);
+        .zip(indices)
+        .map(|((p, n), &i)| {
+            let key = settings.seed ^ i.wrapping_mul(0xA24B_AED4_963E_E407).rotate_left(17);
             let trace = |first: u64, count: u32| {
                 let mut stats = PathStats::default();
                 for s in 0..u64::from(count) {

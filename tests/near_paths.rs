@@ -1,0 +1,185 @@
+//! `--near-paths`: the points with other geometry within the outer radius are path-traced
+//! and combined with DETP by their error bars. Against the dining room's committed
+//! path-traced reference (independent of DETP) the combination must cut the error where
+//! the pockets made it; the result must not depend on the thread count or the DETP method;
+//! runs that cannot take it refuse it.
+
+mod common;
+
+use common::{detp, generated};
+use detp::detp::points::{from_csv, Points};
+use detp::detp::Method;
+use detp::embree::TriangleScene;
+use detp::estimate::{estimate, Estimate, MethodChoice, Options};
+use detp::scene::Scene;
+use std::path::Path;
+
+fn reference_path() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/accuracy/dining-reference.csv")
+}
+
+/// The reference's points and, per point, its irradiance and standard error summed over
+/// the channels.
+fn reference(scene: &Scene) -> (Points, Vec<(f64, f64)>) {
+    let text = std::fs::read_to_string(reference_path()).unwrap();
+    // Its first six columns are the points, as a points file has them.
+    let dir = tempfile::tempdir().unwrap();
+    let points_file = dir.path().join("points.csv");
+    let columns: Vec<String> = text
+        .lines()
+        .map(|line| line.split(',').take(6).collect::<Vec<_>>().join(","))
+        .collect();
+    std::fs::write(&points_file, columns.join("\n") + "\n").unwrap();
+    let points = from_csv(&points_file, scene).unwrap();
+    let values = text
+        .lines()
+        .skip(1)
+        .map(|line| {
+            let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+            (v[6] + v[7] + v[8], v[9] + v[10] + v[11])
+        })
+        .collect();
+    (points, values)
+}
+
+fn run(scene: &Scene, bvh: &TriangleScene, points: &Points, options: Options) -> Estimate {
+    estimate(scene, bvh, points, &options, &|_| {}).unwrap()
+}
+
+/// Weighted relative RMSE on the channel sums, and the share of points within two stated
+/// errors (the reference's own included).
+fn error_and_coverage(e: &Estimate, truth: &[(f64, f64)]) -> (f64, f64) {
+    let stated = e.stated_error();
+    let (mut squared, mut total, mut within) = (0.0, 0.0, 0);
+    for (i, &(r, r_se)) in truth.iter().enumerate() {
+        let value = e.irradiance[i].element_sum();
+        squared += (value - r) * (value - r);
+        total += r * r;
+        let bar = (stated[i].element_sum().powi(2) + r_se * r_se).sqrt();
+        within += usize::from((value - r).abs() <= 2.0 * bar);
+    }
+    ((squared / total).sqrt(), within as f64 / truth.len() as f64)
+}
+
+#[test]
+fn near_paths_cut_the_dining_rooms_error_against_its_reference() {
+    let (scene, bvh) = generated("dining");
+    let (points, truth) = reference(&scene);
+    let options = Options {
+        photons: 4_000_000,
+        seed: 2,
+        ..Options::default()
+    };
+    let plain = run(&scene, &bvh, &points, options.clone());
+    let near = run(
+        &scene,
+        &bvh,
+        &points,
+        Options {
+            near_paths: 1024,
+            ..options
+        },
+    );
+    let (plain_error, _) = error_and_coverage(&plain, &truth);
+    let (near_error, near_within) = error_and_coverage(&near, &truth);
+    // Measured at seeds 1–3: 2.10 / 2.34 / 3.62 % without, 1.28 / 1.30 / 1.39 % with.
+    assert!(
+        near_error < 0.75 * plain_error,
+        "with near paths {near_error} against {plain_error} without"
+    );
+    assert!(near_within >= 0.93, "{near_within} within 2 err");
+    let changed = (0..truth.len())
+        .filter(|&i| near.irradiance[i] != plain.irradiance[i])
+        .count();
+    let counted = near.stats["near_paths"]["points"].as_u64().unwrap() as usize;
+    // A point keeps its DETP value only where both sides stated every channel exact.
+    assert!(
+        changed <= counted && changed * 10 >= counted * 9,
+        "{changed} of {counted}"
+    );
+    assert!(
+        counted > 20 && counted < 128,
+        "{counted} points by other geometry"
+    );
+}
+
+#[test]
+fn near_paths_give_the_same_bits_at_any_thread_count_and_for_every_method() {
+    let (scene, bvh) = generated("dining");
+    let (all, _) = reference(&scene);
+    let points = Points {
+        positions: all.positions[..64].to_vec(),
+        normals: all.normals[..64].to_vec(),
+        world: all.world[..64].to_vec(),
+    };
+    let with = |method: Method, threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                run(
+                    &scene,
+                    &bvh,
+                    &points,
+                    Options {
+                        photons: 200_000,
+                        method: MethodChoice::Fixed(method),
+                        near_paths: 256,
+                        ..Options::default()
+                    },
+                )
+            })
+    };
+    let first = with(Method::DiscEmbree, 1);
+    assert!(first.stats["near_paths"]["points"].as_u64().unwrap() > 0);
+    for (method, threads) in [
+        (Method::DiscEmbree, 3),
+        (Method::BoxTree, 2),
+        (Method::Raw, 1),
+    ] {
+        let other = with(method, threads);
+        assert_eq!(
+            first.irradiance, other.irradiance,
+            "{method} at {threads} threads"
+        );
+        assert_eq!(first.standard_error, other.standard_error);
+        assert_eq!(first.bias, other.bias);
+    }
+}
+
+#[test]
+fn runs_that_cannot_take_near_paths_refuse_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = common::cornell_path();
+    let scene = scene.to_str().unwrap();
+    let out = dir.path().join("e.csv");
+    let partial = dir.path().join("p.partial");
+    for (extra, says) in [
+        (
+            vec!["--shard", "0/2", "--partial", partial.to_str().unwrap()],
+            "without --shard",
+        ),
+        (vec!["--method", "photon-map"], "states none"),
+        (vec!["--method", "landing"], "states none"),
+    ] {
+        let mut args = vec![
+            "irradiance",
+            scene,
+            "--samples",
+            "20",
+            "--photons",
+            "1e4",
+            "--near-paths",
+            "64",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend(extra.iter().copied());
+        let output = detp(&args);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(says), "{args:?}: {stderr}");
+        assert!(!out.exists() && !partial.exists());
+    }
+}
