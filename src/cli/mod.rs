@@ -552,9 +552,9 @@ struct EstimationFlags {
     /// Path-trace N paths at each point with other geometry within the outer disc radius
     /// d (a pocket under a bowl, a gap between books, a seat by its slats: where no disc
     /// small enough to follow the light sees enough photons) and combine them with the
-    /// DETP value by their error bars; 0 (the default) for none. N × 0.5–3 µs per such point
-    /// on 2 cores (the Cornell box, the dining room); needs a DETP method and a whole run
-    /// (not --shard).
+    /// DETP value by their error bars (4N paths where a pilot shows a heavy tail); 0 (the
+    /// default) for none. N × 0.5–3 µs per such point on 2 cores (the Cornell box, the
+    /// dining room); needs a DETP method and a whole run (not --shard).
     #[arg(long, value_name = "N", default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=16_777_216))]
     near_paths: u32,
 }

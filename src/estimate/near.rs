@@ -97,10 +97,11 @@ fn nearest_on_triangle(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
 }
 
 /// Combines, at every point of `estimate` with other geometry within its outer radius,
-/// `options.near_paths` path-traced paths with the DETP value, channel by channel, by
-/// weights 1/err² (err = √(se² + bias²) for DETP, the paths' standard error for them): the
-/// combined standard error and bias are the weighted ones, so the stated error is
-/// 1/√(Σ 1/err²). A channel either side states as exact (0) keeps DETP's value: the paths
+/// `options.near_paths` path-traced paths (four times as many where a pilot of a quarter
+/// of them shows a heavy tail, as `detp reference` does) with the DETP value, channel by
+/// channel, by weights 1/err² (err = √(se² + bias²) for DETP, the paths' standard error
+/// for them): the combined standard error and bias are the weighted ones, so the stated
+/// error is 1/√(Σ 1/err²). A channel either side states as exact (0) keeps DETP's value: the paths
 /// reading 0 in a pocket they did not find light in is no proof of darkness. `points`
 /// are the run's points as given (snapped here as the run snapped them).
 pub fn add_paths(
@@ -131,7 +132,7 @@ pub fn add_paths(
     });
     let settings = ReferenceSettings {
         spp: options.near_paths,
-        max_spp: options.near_paths,
+        max_spp: options.near_paths.saturating_mul(4),
         tail_limit: DEFAULT_TAIL_LIMIT,
         seed: options.seed ^ NEAR_SEED,
         max_depth: u32::from(options.max_bounces),
