@@ -405,9 +405,7 @@ pub fn open_partial_file(path: &Path) -> Result<OpenPartialFile, PartialFileErro
     let mut f = std::fs::File::open(path).map_err(io)?;
     let size = f.metadata().map_err(io)?.len();
     let (header, bytes) = Header::read(&mut f, size).map_err(fail)?;
-    verify_checksum(&mut f, &bytes, size)
-        .map_err(io)?
-        .map_err(fail)?;
+    verify_checksum(&mut f, &bytes, size).map_err(fail)?;
     if header.count == 0
         || header.index >= header.count
         || header.batches < 2
@@ -489,6 +487,8 @@ struct Header {
     held: u64,
     flags: u32,
     levels: u32,
+    /// Zero in every valid file.
+    reserved: u32,
     /// Bytes of the JSON description.
     described: u64,
 }
@@ -524,12 +524,8 @@ impl Header {
             held: u64::from(c.u32()),
             flags: c.u32(),
             levels: c.u32(),
-            described: 0,
-        };
-        let reserved = c.u32();
-        let header = Header {
+            reserved: c.u32(),
             described: c.u64(),
-            ..header
         };
         let (shared, direct) = (header.flags & 1 != 0, header.flags & 2 != 0);
         let slots = header.slots();
@@ -544,7 +540,7 @@ impl Header {
                 0
             }
             + 8;
-        let levels_valid = (1..=MAX_LEVELS as u32).contains(&header.levels) && reserved == 0;
+        let levels_valid = (1..=MAX_LEVELS as u32).contains(&header.levels) && header.reserved == 0;
         if expected != u128::from(size) || header.flags > 7 || !levels_valid {
             return Err(format!(
                 "damaged or truncated: the header implies {expected} bytes, the file has {size}"
@@ -569,29 +565,30 @@ impl Header {
 }
 
 /// Checks a file's trailing checksum over all bytes before it, reading it through a chunk
-/// at a time after its `header`: `Ok(Err(problem))` when it does not match.
+/// at a time after its `header`: what is wrong, if anything.
 fn verify_checksum(
     f: &mut std::fs::File,
     header: &[u8; HEADER_BYTES],
     size: u64,
-) -> std::io::Result<Result<(), String>> {
+) -> Result<(), String> {
     use std::io::Read;
+    let io = |e: std::io::Error| format!("cannot read ({e})");
     let mut hasher = xxhash_rust::xxh3::Xxh3::new();
     hasher.update(header);
     let mut chunk = vec![0u8; CHECK_CHUNK];
     let mut left = size - HEADER_BYTES as u64 - 8;
     while left > 0 {
         let n = left.min(CHECK_CHUNK as u64) as usize;
-        f.read_exact(&mut chunk[..n])?;
+        f.read_exact(&mut chunk[..n]).map_err(io)?;
         hasher.update(&chunk[..n]);
         left -= n as u64;
     }
     let mut tail = [0u8; 8];
-    f.read_exact(&mut tail)?;
+    f.read_exact(&mut tail).map_err(io)?;
     if hasher.digest().to_le_bytes() != tail {
-        return Ok(Err("damaged: the checksum does not match".into()));
+        return Err("damaged: the checksum does not match".into());
     }
-    Ok(Ok(()))
+    Ok(())
 }
 
 /// What a partial file's JSON description holds.
