@@ -625,7 +625,7 @@ fn auto_radius_shrinks_as_the_sixth_root_of_the_photons() {
     assert!((crossings / small.crossings_per_disc - 1.0).abs() < 1e-4);
 }
 
-/// The defaults but for the photons and the radius.
+/// The defaults but for the photons and the radius, without paths.
 fn with_radius(
     scene: &Scene,
     bvh: &detp::embree::TriangleScene,
@@ -636,6 +636,9 @@ fn with_radius(
     let options = Options {
         photons,
         radius,
+        // DETP alone: these tests are of the radius rule (the paths at points by other
+        // geometry are tested in tests/near_paths.rs).
+        near_paths: detp::estimate::NearPathCount::Fixed(0),
         ..Options::default()
     };
     estimate(scene, bvh, points, &options, &|_| {}).unwrap()

@@ -1,7 +1,8 @@
 //! `--near-paths`: the points with other geometry within the outer radius are path-traced
 //! and combined with DETP by their error bars. Against the dining room's committed
 //! path-traced reference (independent of DETP) the combination must cut the error where
-//! the pockets made it; the result must not depend on the thread count or the DETP method;
+//! the pockets made it; `auto` takes the nearest geometry first within its budget; the
+//! result must not depend on the thread count or the DETP method (shards: tests/shards.rs);
 //! runs that cannot take it refuse it.
 
 mod common;
@@ -10,7 +11,8 @@ use common::{detp, generated};
 use detp::detp::points::{from_csv, Points};
 use detp::detp::Method;
 use detp::embree::TriangleScene;
-use detp::estimate::{estimate, Estimate, MethodChoice, Options};
+use detp::estimate::near::{AUTO_PATHS_PER_POINT, PHOTONS_PER_AUTO_PATH};
+use detp::estimate::{estimate, Estimate, MethodChoice, NearPathCount, Options};
 use detp::scene::Scene;
 use std::path::Path;
 
@@ -68,6 +70,7 @@ fn near_paths_cut_the_dining_rooms_error_against_its_reference() {
     let options = Options {
         photons: 4_000_000,
         seed: 2,
+        near_paths: NearPathCount::Fixed(0),
         ..Options::default()
     };
     let plain = run(&scene, &bvh, &points, options.clone());
@@ -76,7 +79,7 @@ fn near_paths_cut_the_dining_rooms_error_against_its_reference() {
         &bvh,
         &points,
         Options {
-            near_paths: 1024,
+            near_paths: NearPathCount::Fixed(1024),
             ..options
         },
     );
@@ -101,6 +104,93 @@ fn near_paths_cut_the_dining_rooms_error_against_its_reference() {
         counted > 20 && counted < 128,
         "{counted} points by other geometry"
     );
+    assert_eq!(
+        near.stats["near_paths"]["points_by_other_geometry"].as_u64(),
+        Some(counted as u64)
+    );
+}
+
+#[test]
+fn auto_paths_take_the_nearest_geometry_first_within_the_budget() {
+    let (scene, bvh) = generated("dining");
+    let (points, _) = reference(&scene);
+    // A budget of 5 points' paths, of the ~60 by other geometry.
+    let photons = 5 * PHOTONS_PER_AUTO_PATH * u64::from(AUTO_PATHS_PER_POINT) + 7;
+    let with = |near_paths| {
+        run(
+            &scene,
+            &bvh,
+            &points,
+            Options {
+                photons,
+                near_paths,
+                ..Options::default()
+            },
+        )
+    };
+    let auto = with(NearPathCount::Auto);
+    let plain = with(NearPathCount::Fixed(0));
+    let stats = &auto.stats["near_paths"];
+    assert_eq!(stats["points"].as_u64(), Some(5));
+    assert_eq!(stats["paths_per_point"].as_u64(), Some(4096));
+    let near_points = stats["points_by_other_geometry"].as_u64().unwrap();
+    assert!(near_points > 20, "{near_points}");
+    // The five are the points nearest to other geometry, measured here independently: the
+    // distance from each point to the triangles of other surfaces, by brute force.
+    let changed: Vec<usize> = (0..points.len())
+        .filter(|&i| auto.irradiance[i] != plain.irradiance[i])
+        .collect();
+    assert!(!changed.is_empty() && changed.len() <= 5, "{changed:?}");
+    let d = auto.radius;
+    let distance = |i: usize| -> f32 {
+        let (p, n) = (points.positions[i], points.normals[i]);
+        (0..scene.triangle_count() as u32)
+            .filter_map(|t| {
+                let [a, b, c] = scene.triangle_vertices(t);
+                let facing = (b - a).cross(c - a).normalize_or_zero();
+                let tolerance = 1e-4 * scene.bounds.diagonal();
+                let own = facing.dot(n).abs() > 0.999 && (a - p).dot(facing).abs() < tolerance;
+                let behind = [a, b, c].iter().all(|&v| (v - p).dot(n) < tolerance);
+                (!own && !behind).then(|| brute_distance(p, a, b, c))
+            })
+            .fold(f32::INFINITY, f32::min)
+    };
+    let mut by_distance: Vec<(f32, usize)> = (0..points.len())
+        .map(|i| (distance(i), i))
+        .filter(|&(x, _)| x < d)
+        .collect();
+    by_distance.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let nearest: Vec<usize> = by_distance.iter().take(5).map(|&(_, i)| i).collect();
+    for i in &changed {
+        assert!(
+            nearest.contains(i),
+            "point {i} changed ({}); the nearest are {:?}",
+            distance(*i),
+            &by_distance[..8]
+        );
+    }
+}
+
+/// Distance from `p` to triangle (a, b, c) by sampling its barycentric grid finely and
+/// its edges exactly: an independent check of the exact closest-point routine, good to
+/// a fraction of a millimetre on the dining room's triangles.
+fn brute_distance(p: glam::Vec3, a: glam::Vec3, b: glam::Vec3, c: glam::Vec3) -> f32 {
+    let segment = |u: glam::Vec3, v: glam::Vec3| {
+        let t = ((p - u).dot(v - u) / (v - u).length_squared().max(1e-30)).clamp(0.0, 1.0);
+        (u + (v - u) * t - p).length()
+    };
+    let n = (b - a).cross(c - a);
+    let inside = n.length_squared() > 0.0 && {
+        let q = p - n * ((p - a).dot(n) / n.length_squared());
+        let side = |u: glam::Vec3, v: glam::Vec3| (v - u).cross(q - u).dot(n) >= 0.0;
+        side(a, b) && side(b, c) && side(c, a)
+    };
+    let edges = segment(a, b).min(segment(b, c)).min(segment(c, a));
+    if inside {
+        ((p - a).dot(n) / n.length()).abs().min(edges)
+    } else {
+        edges
+    }
 }
 
 #[test]
@@ -125,7 +215,7 @@ fn near_paths_give_the_same_bits_at_any_thread_count_and_for_every_method() {
                     Options {
                         photons: 200_000,
                         method: MethodChoice::Fixed(method),
-                        near_paths: 256,
+                        near_paths: NearPathCount::Fixed(256),
                         ..Options::default()
                     },
                 )
@@ -149,20 +239,12 @@ fn near_paths_give_the_same_bits_at_any_thread_count_and_for_every_method() {
 }
 
 #[test]
-fn runs_that_cannot_take_near_paths_refuse_them() {
+fn peers_refuse_a_path_count_and_bad_counts_are_named() {
     let dir = tempfile::tempdir().unwrap();
     let scene = common::cornell_path();
     let scene = scene.to_str().unwrap();
     let out = dir.path().join("e.csv");
-    let partial = dir.path().join("p.partial");
-    for (extra, says) in [
-        (
-            vec!["--shard", "0/2", "--partial", partial.to_str().unwrap()],
-            "without --shard",
-        ),
-        (vec!["--method", "photon-map"], "states none"),
-        (vec!["--method", "landing"], "states none"),
-    ] {
+    let args = |extra: &[&'static str]| {
         let mut args = vec![
             "irradiance",
             scene,
@@ -170,16 +252,35 @@ fn runs_that_cannot_take_near_paths_refuse_them() {
             "20",
             "--photons",
             "1e4",
-            "--near-paths",
-            "64",
             "--out",
             out.to_str().unwrap(),
         ];
         args.extend(extra.iter().copied());
+        args
+    };
+    for (extra, says) in [
+        (
+            &["--near-paths", "64", "--method", "photon-map"][..],
+            "states none",
+        ),
+        (
+            &["--near-paths", "64", "--method", "landing"][..],
+            "states none",
+        ),
+        (&["--near-paths", "many"][..], "not a path count"),
+    ] {
+        let args = args(extra);
         let output = detp(&args);
         let stderr = String::from_utf8_lossy(&output.stderr);
         assert_eq!(output.status.code(), Some(2), "{args:?}: {stderr}");
         assert!(stderr.contains(says), "{args:?}: {stderr}");
-        assert!(!out.exists() && !partial.exists());
+        assert!(!out.exists());
     }
+    // auto, the default, leaves the peers their own estimate.
+    let output = detp(&args(&["--method", "photon-map"]));
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
 }

@@ -236,6 +236,41 @@ fn shards_traced_at_one_thread_merge_to_the_run_at_two() {
     same_bytes(&single, &merged);
 }
 
+#[test]
+fn shards_trace_their_own_points_paths_and_merge_to_the_single_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let single = d.join("single.csv");
+    let stats = d.join("single.json");
+    let job = |out: &Path| csv_job(out, &["--near-paths", "64"]);
+    let mut whole = job(&single);
+    whole.extend(strings(&["--stats", &text(&stats)]));
+    detp_threads(2, &whole);
+    let chosen = lasting_stats(&stats)["near_paths"]["points"]
+        .as_u64()
+        .unwrap();
+    assert!(
+        chosen > 0,
+        "no point of the Cornell box is by other geometry"
+    );
+    let parts = shards(d, "near", &job(&single), 3, 2, &[1, 2, 0]);
+    let (merged, merged_stats) = (d.join("merged.csv"), d.join("merged.json"));
+    let mut args: Vec<String> = vec!["merge".into()];
+    args.extend(parts.iter().map(|p| text(p)));
+    args.extend(strings(&[
+        "--out",
+        &text(&merged),
+        "--stats",
+        &text(&merged_stats),
+    ]));
+    detp_ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    same_bytes(&single, &merged);
+    assert_eq!(
+        lasting_stats(&stats)["near_paths"],
+        lasting_stats(&merged_stats)["near_paths"]
+    );
+}
+
 /// Runs a merge expected to be refused: exit 2, `named` in the message, no output.
 fn refused(parts: &[PathBuf], named: &str, out: &Path) {
     let result = merge(parts, &[out]);

@@ -13,6 +13,7 @@ mod reference;
 mod render;
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+use detp::estimate::NearPathCount;
 use std::path::PathBuf;
 
 /// Global illumination by Density Estimation on the Tangent Plane, with Intel Embree.
@@ -549,14 +550,28 @@ struct EstimationFlags {
     /// the same bits as clipping here.
     #[arg(long, value_name = "FILE.clip", requires = "partial")]
     clipped: Vec<PathBuf>,
-    /// Path-trace N paths at each point with other geometry within the outer disc radius
-    /// d (a pocket under a bowl, a gap between books, a seat by its slats: where no disc
-    /// small enough to follow the light sees enough photons) and combine them with the
-    /// DETP value by their error bars (4N paths where a pilot shows a heavy tail); 0 (the
-    /// default) for none. N × 0.5–3 µs per such point on 2 cores (the Cornell box, the
-    /// dining room); needs a DETP method and a whole run (not --shard).
-    #[arg(long, value_name = "N", default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=16_777_216))]
-    near_paths: u32,
+    /// Paths at the points with other geometry within the outer disc radius d (a pocket
+    /// under a bowl, a gap between books, a seat by its slats: where no disc small enough
+    /// to follow the light sees enough photons), combined with their DETP values by the
+    /// error bars (4 × as many where a pilot shows a heavy tail). auto: 4096 paths at
+    /// each, the nearest geometry first, at most one path per 32 photons of the run (so
+    /// their share of the time stays bounded: about 0.5–3 µs a path on 2 cores), none with
+    /// the peers and in pictures; N: N paths at every such point; 0: none. Shards trace
+    /// their own points' paths and the merge weighs them in.
+    #[arg(long, value_name = "auto|N", default_value = "auto", value_parser = parse_near_paths)]
+    near_paths: NearPathCount,
+}
+
+fn parse_near_paths(text: &str) -> Result<NearPathCount, String> {
+    match text.trim() {
+        "auto" => Ok(NearPathCount::Auto),
+        t => match t.parse::<u32>() {
+            Ok(n) if n <= 16_777_216 => Ok(NearPathCount::Fixed(n)),
+            _ => Err(format!(
+                "'{text}' is not a path count: give auto, or 0 to 16777216"
+            )),
+        },
+    }
 }
 
 fn parse_batches(text: &str) -> Result<usize, String> {
@@ -758,6 +773,10 @@ struct CompareFlags {
     /// Random seed (photons, samples, reference, path tracing).
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Paths at the DETP runs' points by other geometry, as `detp irradiance
+    /// --near-paths` (auto, N, or 0 for DETP alone); timed into each run's seconds.
+    #[arg(long, value_name = "auto|N", default_value = "auto", value_parser = parse_near_paths)]
+    near_paths: NearPathCount,
     /// Where to write the results.
     #[arg(long, value_name = "DIR", default_value = "compare")]
     out_dir: PathBuf,
@@ -1140,6 +1159,7 @@ fn execute_sharded(
                 seed: f.seed,
                 max_bounces: 100,
                 memory_limit,
+                near_paths: f.near_paths,
             },
             out_dir: f.out_dir,
             load: f.load,
@@ -1212,7 +1232,15 @@ fn execute_sharded(
                 exposure: f.exposure,
                 hit_points: f.hit_points,
                 stats: f.stats,
-                estimation: f.estimation.estimation(memory_limit),
+                estimation: detp::estimate::Options {
+                    // A picture's pixels are many and judged by eye: paths at a few hundred
+                    // of them would cost the frame time and change nothing one can see.
+                    near_paths: match f.estimation.near_paths {
+                        NearPathCount::Auto => NearPathCount::Fixed(0),
+                        n => n,
+                    },
+                    ..f.estimation.estimation(memory_limit)
+                },
                 load: f.load,
             }),
         },

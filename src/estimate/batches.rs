@@ -262,6 +262,7 @@ fn into_partial(
         areas: plan.support.areas().to_vec(),
     });
     let direct = plan.direct.take();
+    let near = plan.near.take();
     Partial {
         shard,
         batches: options.batches,
@@ -282,6 +283,7 @@ fn into_partial(
         phases: plan.phases.seconds,
         shared,
         direct,
+        near,
         sums: run.held.into_iter().zip(run.sums.sums).collect(),
     }
 }

@@ -1,9 +1,11 @@
 //! Finishing a run: the parts of its shards (or the one part of a whole run) combined
 //! batch by batch in order, each point's radius chosen and its bias estimated
-//! ([`super::radius`]), the direct light added, and the run's statistics gathered. Pure
+//! ([`super::radius`]), the direct light added, the paths of the points by other geometry
+//! weighed in ([`super::near`]), and the run's statistics gathered. Pure
 //! arithmetic on plain data: nothing is traced, printed or written.
 
 use super::direct::DirectLight;
+use super::near::{self, NearCounts, NearPaths};
 use super::partial::{PartCounts, Partial};
 use super::radius::{choose, PointEstimates, RadiusRule};
 use super::{Estimate, EstimateError};
@@ -60,7 +62,8 @@ pub fn finish(parts: &[Partial]) -> Result<Estimate, EstimateError> {
         first.rule,
         direct.as_ref(),
     );
-    Ok(assemble(parts, first, sums.done(), estimates, direct))
+    let near = near_of_every_point(parts, first.points)?;
+    Ok(assemble(parts, first, sums.done(), estimates, direct, near))
 }
 
 /// One part's batch sums of some points: `(b, power)` per batch held, point-major rings.
@@ -114,7 +117,8 @@ pub fn finish_in_blocks(
         // No points: the batches held still say how many were done.
         None => batches_in_order(first, std::iter::empty())?.done(),
     };
-    Ok(assemble(parts, first, done, estimates, direct))
+    let near = near_of_every_point(parts, first.points)?;
+    Ok(assemble(parts, first, done, estimates, direct, near))
 }
 
 /// The part that carries the shared per-point data (shard 0), after checking that every
@@ -136,18 +140,36 @@ fn shared_part(parts: &[Partial]) -> Result<&Partial, EstimateError> {
     Ok(first)
 }
 
-/// The estimate with its radii and statistics, from the points' estimates.
+/// The estimate with its radii and statistics, from the points' estimates and their
+/// paths.
 fn assemble(
     parts: &[Partial],
     first: &Partial,
     done: usize,
     mut estimates: PointEstimates,
     direct: Option<DirectLight>,
+    near: Option<NearPaths>,
 ) -> Estimate {
     if first.points == 0 {
         estimates = PointEstimates::default();
     }
+    if let Some(n) = &near {
+        near::combine(
+            n,
+            &mut estimates.irradiance,
+            &mut estimates.standard_error,
+            &mut estimates.bias,
+        );
+    }
     let mut stats = run_stats(parts, first, done, &estimates);
+    if let Some(n) = &near {
+        let c = n.counts;
+        stats.insert(
+            "near_paths".into(),
+            json!({"paths_per_point": c.paths_per_point, "points_by_other_geometry": c.near_points,
+                   "points": c.chosen_points, "paths": c.paths_traced}),
+        );
+    }
     if let Some(d) = &direct {
         stats.insert(
             "direct".into(),
@@ -172,6 +194,51 @@ fn assemble(
         stats,
         kept_rays: None,
     }
+}
+
+/// The paths of every point from the parts that traced them (each shard its points
+/// i mod N = I), or None where the run takes none.
+fn near_of_every_point(
+    parts: &[Partial],
+    points: usize,
+) -> Result<Option<NearPaths>, EstimateError> {
+    let Some(first) = parts.iter().find_map(|p| p.near.as_ref()) else {
+        return Ok(None);
+    };
+    // What the run chose, the same in every part; the paths traced add up.
+    let chosen = NearCounts {
+        paths_traced: 0,
+        ..first.counts
+    };
+    let mut whole = NearPaths {
+        irradiance: vec![DVec3::ZERO; points],
+        standard_error: vec![DVec3::ZERO; points],
+        counts: chosen,
+    };
+    for part in parts {
+        let owned: Vec<usize> = part.shard.points(points).collect();
+        let fits = |n: &&NearPaths| {
+            n.irradiance.len() == owned.len()
+                && n.standard_error.len() == owned.len()
+                && NearCounts {
+                    paths_traced: 0,
+                    ..n.counts
+                } == chosen
+        };
+        let Some(n) = part.near.as_ref().filter(fits) else {
+            return Err(EstimateError::Internal(format!(
+                "shard {} carries no paths of its {} points as the run chose them",
+                part.shard,
+                owned.len()
+            )));
+        };
+        for (j, &i) in owned.iter().enumerate() {
+            whole.irradiance[i] = n.irradiance[j];
+            whole.standard_error[i] = n.standard_error[j];
+        }
+        whole.counts.paths_traced += n.counts.paths_traced;
+    }
+    Ok(Some(whole))
 }
 
 /// The direct light of every point from the parts that lit them (each shard its points

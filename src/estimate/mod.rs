@@ -7,14 +7,16 @@
 //!                  ─► discs ─► supports (clipped, per level)
 //!                  ─► method (fixed, or from r = Δx/d) ─► memory checks
 //!                  ─► direct light by shadow rays (or none: the paper's pure DETP)
+//!                  ─► paths at the points by other geometry (near)
 //! batches   16 interleaved photon batches: trace (or split a ray file) and query, or
 //!           stream into the disc BVH, into per-point ring sums; stop early at a target error
 //! finish    per point: the radius its own crossings allow (radius), E = E_direct + mean
-//!           of the batches there, se from both, and the bias that remains
+//!           of the batches there, se from both, the bias that remains, and the paths
+//!           weighed in by their error bars (near)
 //! ```
 //!
 //! One file a stage — `plan`, `batches`, `finish`, with the per-point statistics in
-//! `radius` — and plain data between them (`plan::Plan`, [`Partial`]). A run may be split
+//! `radius` and the paths in `near` — and plain data between them (`plan::Plan`, [`Partial`]). A run may be split
 //! by its batches (`partial`): [`estimate_shard`] computes one shard's batches, and
 //! [`finish`] combines the parts of all shards — or the one part of a whole run — into the
 //! estimate, so that both give the same bits.
@@ -165,9 +167,28 @@ pub struct Options {
     /// An earlier run's rays, counted instead of tracing: the same photons, radius and
     /// batches as that run (the same options but the points).
     pub kept_rays: Option<KeptRays>,
-    /// Paths to trace at each point with other geometry within the outer radius, combined
-    /// with its DETP value ([`near`]); 0: none.
-    pub near_paths: u32,
+    /// Paths at the points with other geometry within the outer radius, combined with
+    /// their DETP values ([`near`]).
+    pub near_paths: NearPathCount,
+}
+
+/// How many points by other geometry take paths ([`near`]), and how many each.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NearPathCount {
+    /// [`near::AUTO_PATHS_PER_POINT`] paths at each, the nearest geometry first, within a
+    /// budget of a path per [`near::PHOTONS_PER_AUTO_PATH`] photons; none with a peer.
+    Auto,
+    /// This many paths at every such point (0: none).
+    Fixed(u32),
+}
+
+impl std::fmt::Display for NearPathCount {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            NearPathCount::Auto => write!(f, "auto"),
+            NearPathCount::Fixed(n) => write!(f, "{n}"),
+        }
+    }
 }
 
 /// The most photon batches a run may have.
@@ -194,7 +215,7 @@ impl Default for Options {
             batches: BATCHES,
             keep_rays: false,
             kept_rays: None,
-            near_paths: 0,
+            near_paths: NearPathCount::Auto,
         }
     }
 }
@@ -377,12 +398,6 @@ pub fn estimate_with_direct(
         None,
         progress,
     )?;
-    if options.near_paths > 0 && matches!(plan.method, Method::PhotonMap | Method::Landing) {
-        return Err(EstimateError::Input(format!(
-            "--near-paths combines the paths with a DETP method's error bars; --method {} states none",
-            plan.method
-        )));
-    }
     if plan.method == Method::PhotonMap {
         return Ok(batches::photon_map(&mut plan, points, options, progress));
     }
@@ -390,7 +405,6 @@ pub fn estimate_with_direct(
         batches::trace_batches(plan, scene, bvh, points, options, Shard::WHOLE, progress)?;
     let mut estimate = finish(std::slice::from_ref(&part))?;
     estimate.kept_rays = kept;
-    near::add_paths(&mut estimate, scene, bvh, points, options, progress);
     Ok(estimate)
 }
 
@@ -430,11 +444,6 @@ pub fn clip_shard(
 
 /// Refuses the options a sharded run cannot have.
 fn check_shardable(options: &Options, shard: Shard) -> Result<(), EstimateError> {
-    if options.near_paths > 0 {
-        return Err(EstimateError::Input(
-            "--near-paths path-traces its points once the run's estimates are known, which a merge does not do: run without --shard".into(),
-        ));
-    }
     if options.target_error.is_some() {
         return Err(EstimateError::Input(
             "--target-error stops after the batches that reach it, which a shard cannot know ahead of the others: run without --shard, or give --photons instead".into(),

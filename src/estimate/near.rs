@@ -1,27 +1,31 @@
-//! Finishing, optional (`--near-paths N`): path-traced light at the points where other
-//! geometry lies within the outer disc radius d — a pocket under a bowl, a book's side in a
-//! gap, a chair seat by its slats. There the irradiance changes on the scale of that
-//! geometry, a disc small enough to follow it sees too few photons, and the bias left is
-//! what keeps a cluttered interior's error above 1 % (docs/methods.md, "A radius for each
-//! point"). Each such point's N paths ([`crate::reference`]) are combined with its DETP
-//! value by their stated errors. Which points are path-traced is fixed by the geometry
-//! alone, and each point's paths by the seed and its index, so the result is the same at
-//! any thread count and for every DETP method. This module reads the finished estimate and
-//! the scene; it knows nothing of batches, discs or the radius rule.
+//! Path-traced light at the points where other geometry lies within the outer disc
+//! radius d — a pocket under a bowl, a book's side in a gap, a chair seat by its slats.
+//! There the irradiance changes on the scale of that geometry, a disc small enough to
+//! follow it sees too few photons, and the bias left is what keeps a cluttered interior's
+//! error above 1 % (docs/methods.md, "A radius for each point"). Such points take paths of
+//! [`crate::reference`]'s tracer, and [`combine`] weighs them against the DETP value by
+//! their stated errors.
+//!
+//! Which points take paths is fixed by the geometry and the run's photon count alone (the
+//! nearest other geometry first, as many as the run's budget allows), and each point's
+//! paths by the seed and its index, so every shard derives the same choice, traces the
+//! chosen points it owns ([`Shard::points`]) and the merge gives the one-machine bits, at
+//! any thread count and for every DETP method. This module traces and combines; it knows
+//! nothing of batches, discs or the radius rule.
 
-use super::{Estimate, Options, Progress};
+use super::partial::Shard;
+use super::{EstimateError, NearPathCount, Options, Progress};
 use crate::detp::points::Points;
+use crate::detp::Method;
 use crate::embree::TriangleScene;
 use crate::reference::{self, ReferenceSettings, DEFAULT_TAIL_LIMIT};
 use crate::scene::Scene;
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
-use serde_json::json;
-use std::time::Instant;
 
-/// Triangles within reach beyond which a point counts as by other geometry without
-/// measuring each (a leaf in a crown, a shelf of books).
-const MOST_NEAR: usize = 256;
+/// Triangles within reach beyond which a point counts as by other geometry (at distance 0)
+/// without measuring each (a leaf in a crown, a shelf of books).
+const MOST_NEAR: usize = 4096;
 /// Cosine above which a triangle faces the way the point's surface does: with its plane
 /// through the point, it is that surface (a coplanar neighbour), not other geometry.
 const SAME_FACING: f32 = 0.999;
@@ -30,34 +34,195 @@ const SAME_FACING: f32 = 0.999;
 const PLANE_SHARE: f32 = 1e-4;
 /// Decorrelates the points' paths from a reference run with the same seed.
 const NEAR_SEED: u64 = 0x4E45_4152_5041_5448;
+/// `--near-paths auto`: the paths each chosen point takes (before the heavy-tail rule).
+pub const AUTO_PATHS_PER_POINT: u32 = 4096;
+/// `--near-paths auto`: the run traces at most one path per this many photons (before the
+/// heavy-tail rule), so the paths' share of a run's time stays bounded as the points grow:
+/// the nearest other geometry first.
+pub const PHOTONS_PER_AUTO_PATH: u64 = 32;
 
-/// Whether each point has other geometry within `reach` of it: a triangle, not on the
-/// point's own surface (coplanar and facing alike) nor wholly behind its tangent plane,
-/// whose nearest point is nearer than `reach`.
-pub fn by_other_geometry(
+/// The paths of the points one part owns, and what the run chose.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NearPaths {
+    /// Per point the part owns ([`Shard::points`], in order): the paths' irradiance and its
+    /// standard error (W/m², RGB); both 0 where the point took none.
+    pub irradiance: Vec<DVec3>,
+    pub standard_error: Vec<DVec3>,
+    pub counts: NearCounts,
+}
+
+/// What a run chose (the same in every part) and what a part traced.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct NearCounts {
+    /// Paths a chosen point takes before the heavy-tail rule (four times as many after it).
+    pub paths_per_point: u32,
+    /// The run's points with other geometry within d.
+    pub near_points: u64,
+    /// Of those, the points that take paths.
+    pub chosen_points: u64,
+    /// Paths the part traced, the heavy-tail rule's included.
+    pub paths_traced: u64,
+}
+
+impl NearCounts {
+    pub fn to_array(self) -> [u64; 4] {
+        [
+            u64::from(self.paths_per_point),
+            self.near_points,
+            self.chosen_points,
+            self.paths_traced,
+        ]
+    }
+
+    pub fn from_array(a: [u64; 4]) -> NearCounts {
+        NearCounts {
+            paths_per_point: u32::try_from(a[0]).unwrap_or(u32::MAX),
+            near_points: a[1],
+            chosen_points: a[2],
+            paths_traced: a[3],
+        }
+    }
+}
+
+/// The paths of the chosen points that `shard` owns, at the run's snapped `points`, whose
+/// outer disc radius is `reach` (m), for a run of `photons` photons counted by `method`;
+/// None where the run takes none (`--near-paths 0`, or auto with a peer, which states no
+/// error bars to weigh the paths against).
+#[allow(clippy::too_many_arguments)]
+pub fn near_paths(
+    scene: &Scene,
+    bvh: &TriangleScene,
+    points: &Points,
+    options: &Options,
+    shard: Shard,
+    reach: f32,
+    photons: u64,
+    method: Method,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Option<NearPaths>, EstimateError> {
+    let (per_point, budget) = match options.near_paths {
+        NearPathCount::Fixed(0) => return Ok(None),
+        NearPathCount::Fixed(n) if !method.is_detp() => {
+            return Err(EstimateError::Input(format!(
+                "--near-paths {n} combines the paths with a DETP method's error bars; --method {method} states none"
+            )))
+        }
+        NearPathCount::Auto if !method.is_detp() => return Ok(None),
+        NearPathCount::Fixed(n) => (n, usize::MAX),
+        NearPathCount::Auto => (
+            AUTO_PATHS_PER_POINT,
+            usize::try_from(photons / PHOTONS_PER_AUTO_PATH / u64::from(AUTO_PATHS_PER_POINT))
+                .unwrap_or(usize::MAX),
+        ),
+    };
+    let distance = other_geometry_distance(scene, bvh, &points.positions, &points.normals, reach);
+    let mut near: Vec<usize> = (0..distance.len())
+        .filter(|&i| distance[i] < reach)
+        .collect();
+    let near_points = near.len() as u64;
+    near.sort_by(|&a, &b| distance[a].total_cmp(&distance[b]).then(a.cmp(&b)));
+    near.truncate(budget);
+    let mut chosen = vec![false; distance.len()];
+    for &i in &near {
+        chosen[i] = true;
+    }
+    let owned: Vec<usize> = shard.points(points.len()).collect();
+    let traced: Vec<usize> = owned.iter().copied().filter(|&i| chosen[i]).collect();
+    progress(Progress::Begin {
+        phase: "path tracing the points by other geometry",
+        total: traced.len() as u64,
+        unit: "points",
+    });
+    let settings = ReferenceSettings {
+        spp: per_point,
+        max_spp: per_point.saturating_mul(4),
+        tail_limit: DEFAULT_TAIL_LIMIT,
+        seed: options.seed ^ NEAR_SEED,
+        max_depth: u32::from(options.max_bounces),
+    };
+    let result = reference::irradiance_of_indices(
+        scene,
+        bvh,
+        &traced
+            .iter()
+            .map(|&i| points.positions[i])
+            .collect::<Vec<_>>(),
+        &traced
+            .iter()
+            .map(|&i| points.normals[i])
+            .collect::<Vec<_>>(),
+        &traced.iter().map(|&i| i as u64).collect::<Vec<_>>(),
+        &settings,
+        &|n| progress(Progress::Advance(n)),
+    );
+    progress(Progress::End);
+    let mut paths = NearPaths {
+        irradiance: vec![DVec3::ZERO; owned.len()],
+        standard_error: vec![DVec3::ZERO; owned.len()],
+        counts: NearCounts {
+            paths_per_point: per_point,
+            near_points,
+            chosen_points: near.len() as u64,
+            paths_traced: result.tails.iter().map(|t| u64::from(t.paths)).sum(),
+        },
+    };
+    let mut k = 0;
+    for (j, &i) in owned.iter().enumerate() {
+        if chosen[i] {
+            paths.irradiance[j] = result.irradiance[k];
+            paths.standard_error[j] = result.standard_error[k];
+            k += 1;
+        }
+    }
+    Ok(Some(paths))
+}
+
+/// The run's note on its paths.
+pub fn note(counts: &NearCounts, reach: f32) -> String {
+    let left = counts.near_points - counts.chosen_points;
+    let budget = if left > 0 {
+        format!(
+            "; the other {left} kept DETP's value alone (the run's budget: a path per {PHOTONS_PER_AUTO_PATH} photons, the nearest geometry first; --near-paths N takes them all)"
+        )
+    } else {
+        String::new()
+    };
+    format!(
+        "near paths: {} paths at each of {} points with other geometry within d = {reach:.5} m, combined with DETP by their error bars{budget}",
+        counts.paths_per_point, counts.chosen_points
+    )
+}
+
+/// Each point's distance (m) to the nearest triangle within `reach` that is neither on the
+/// point's own surface (coplanar and facing alike) nor wholly behind its tangent plane;
+/// infinity where there is none, 0 where more than [`MOST_NEAR`] triangles are within
+/// reach.
+pub fn other_geometry_distance(
     scene: &Scene,
     bvh: &TriangleScene,
     positions: &[Vec3],
     normals: &[Vec3],
     reach: f32,
-) -> Vec<bool> {
+) -> Vec<f32> {
     let tolerance = PLANE_SHARE * scene.bounds.diagonal();
     positions
         .par_iter()
         .zip(normals)
         .map_init(Vec::new, |ids, (&p, &n)| {
             if !bvh.triangles_near(p, reach, MOST_NEAR, ids) {
-                return true;
+                return 0.0;
             }
-            ids.iter().any(|&id| {
-                let corners = scene.triangle_vertices(id);
-                let [a, b, c] = corners;
-                let facing = (b - a).cross(c - a).normalize_or_zero();
-                let own =
-                    facing.dot(n).abs() > SAME_FACING && (a - p).dot(facing).abs() < tolerance;
-                let behind = corners.iter().all(|&v| (v - p).dot(n) < tolerance);
-                !own && !behind && (nearest_on_triangle(p, a, b, c) - p).length() < reach
-            })
+            ids.iter()
+                .filter_map(|&id| {
+                    let corners = scene.triangle_vertices(id);
+                    let [a, b, c] = corners;
+                    let facing = (b - a).cross(c - a).normalize_or_zero();
+                    let own =
+                        facing.dot(n).abs() > SAME_FACING && (a - p).dot(facing).abs() < tolerance;
+                    let behind = corners.iter().all(|&v| (v - p).dot(n) < tolerance);
+                    (!own && !behind).then(|| (nearest_on_triangle(p, a, b, c) - p).length())
+                })
+                .fold(f32::INFINITY, f32::min)
         })
         .collect()
 }
@@ -96,87 +261,18 @@ fn nearest_on_triangle(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
     a + ab * (vb * denominator) + ac * (vc * denominator)
 }
 
-/// Combines, at every point of `estimate` with other geometry within its outer radius,
-/// `options.near_paths` path-traced paths (four times as many where a pilot of a quarter
-/// of them shows a heavy tail, as `detp reference` does) with the DETP value, channel by
-/// channel, by weights 1/err² (err = √(se² + bias²) for DETP, the paths' standard error
-/// for them): the combined standard error and bias are the weighted ones, so the stated
-/// error is 1/√(Σ 1/err²). A channel either side states as exact (0) keeps DETP's value: the paths
-/// reading 0 in a pocket they did not find light in is no proof of darkness. `points`
-/// are the run's points as given (snapped here as the run snapped them).
-pub fn add_paths(
-    estimate: &mut Estimate,
-    scene: &Scene,
-    bvh: &TriangleScene,
-    points: &Points,
-    options: &Options,
-    progress: &(dyn Fn(Progress) + Sync),
-) {
-    if options.near_paths == 0 {
-        return;
+/// Combines each point's paths (`near`, every point's, as [`NearPaths`] holds a whole
+/// run's) with its DETP value, standard error and bias, channel by channel, by weights
+/// 1/err² (err = √(se² + bias²) for DETP, the paths' standard error for them): the combined
+/// standard error and bias are the weighted ones, so the stated error is 1/√(Σ 1/err²). A
+/// channel either side states as exact (0) keeps DETP's value: the paths reading 0 in a
+/// pocket they did not find light in is no proof of darkness, and a point that took no
+/// paths states 0 for them.
+pub fn combine(near: &NearPaths, irradiance: &mut [DVec3], se: &mut [DVec3], bias: &mut [DVec3]) {
+    for (i, (paths_e, paths_se)) in near.irradiance.iter().zip(&near.standard_error).enumerate() {
+        (irradiance[i], se[i], bias[i]) =
+            combined((irradiance[i], se[i], bias[i]), (*paths_e, *paths_se));
     }
-    let start = Instant::now();
-    let snapped = crate::detp::snap::snap_to_surfaces(points, scene, bvh);
-    let near = by_other_geometry(
-        scene,
-        bvh,
-        &snapped.positions,
-        &points.normals,
-        estimate.radius,
-    );
-    let chosen: Vec<usize> = (0..near.len()).filter(|&i| near[i]).collect();
-    progress(Progress::Begin {
-        phase: "path tracing the points by other geometry",
-        total: chosen.len() as u64,
-        unit: "points",
-    });
-    let settings = ReferenceSettings {
-        spp: options.near_paths,
-        max_spp: options.near_paths.saturating_mul(4),
-        tail_limit: DEFAULT_TAIL_LIMIT,
-        seed: options.seed ^ NEAR_SEED,
-        max_depth: u32::from(options.max_bounces),
-    };
-    let traced = reference::irradiance_of_indices(
-        scene,
-        bvh,
-        &chosen
-            .iter()
-            .map(|&i| snapped.positions[i])
-            .collect::<Vec<_>>(),
-        &chosen
-            .iter()
-            .map(|&i| points.normals[i])
-            .collect::<Vec<_>>(),
-        &chosen.iter().map(|&i| i as u64).collect::<Vec<_>>(),
-        &settings,
-        &|n| progress(Progress::Advance(n)),
-    );
-    progress(Progress::End);
-    for (k, &i) in chosen.iter().enumerate() {
-        let (e, se, bias) = combined(
-            (
-                estimate.irradiance[i],
-                estimate.standard_error[i],
-                estimate.bias[i],
-            ),
-            (traced.irradiance[k], traced.standard_error[k]),
-        );
-        estimate.irradiance[i] = e;
-        estimate.standard_error[i] = se;
-        estimate.bias[i] = bias;
-    }
-    estimate.notes.push(format!(
-        "near paths: {} paths at each of {} points with other geometry within d = {:.5} m, combined with DETP by their error bars",
-        options.near_paths,
-        chosen.len(),
-        estimate.radius
-    ));
-    estimate.stats.insert(
-        "near_paths".into(),
-        json!({"paths": options.near_paths, "points": chosen.len(),
-               "seconds": start.elapsed().as_secs_f64()}),
-    );
 }
 
 /// DETP's (value, standard error, bias) and the paths' (value, standard error) combined

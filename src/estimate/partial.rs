@@ -8,7 +8,7 @@
 //! same radius, method and disc supports (all deterministic from the scene, points and
 //! options); shard 0 carries the support areas.
 //!
-//! Layout (version 3), all little-endian:
+//! Layout (version 4), all little-endian:
 //!
 //! | offset | size | field |
 //! | --- | --- | --- |
@@ -20,7 +20,7 @@
 //! | 24 | 8 | job digest (u64, [`job_digest`]) |
 //! | 32 | 8 | points P (u64) |
 //! | 40 | 4 | batches held h (u32) |
-//! | 44 | 4 | flags (u32): bit 0 the support areas follow (shard 0), bit 1 the direct light of the shard's points follows, bit 2 each point's radius is chosen from its crossings |
+//! | 44 | 4 | flags (u32): bit 0 the support areas follow (shard 0), bit 1 the direct light of the shard's points follows, bit 2 each point's radius is chosen from its crossings, bit 3 the paths of the shard's points by other geometry follow |
 //! | 48 | 4 | nested radii L a disc counts at (u32, 1 to 8) |
 //! | 52 | 4 | 0 (reserved) |
 //! | 56 | 8 | description size m in bytes (u64) |
@@ -28,7 +28,8 @@
 //! | 64 + m | 4h | the batches held (u32 each, increasing) |
 //! | … | 24 P L h | per batch held, per point and ring: Σ power of the crossing segments r, g, b (f64, W) |
 //! | … | 8 P L | with bit 0: each point's support area per level (f64, m²) |
-//! | … | 48 Pᵢ | with bit 1, for the shard's Pᵢ points (i mod N = I, increasing): direct irradiance r, g, b, then its standard error r, g, b (f64, W/m²) |
+//! | … | 48 Pᵢ | with bit 1, for the shard's Pᵢ points (i mod N = I, increasing): their direct irradiance r, g, b, then their standard errors r, g, b (f64, W/m²) |
+//! | … | 48 Pᵢ | with bit 3, for the same points: their path-traced irradiance r, g, b, then their standard errors r, g, b (f64, W/m²; 0 where a point took no paths) |
 //! | end | 8 | XXH3-64 of every byte before it |
 //!
 //! Files are written whole or not at all ([`crate::atomic`]); reading checks the size the
@@ -36,6 +37,7 @@
 //! knows the pipeline's parts, not how they are computed or combined.
 
 use super::direct::DirectLight;
+use super::near::{NearCounts, NearPaths};
 use super::radius::RadiusRule;
 use super::Options;
 use crate::detp::clip::MAX_LEVELS;
@@ -48,7 +50,7 @@ use std::fmt;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-pub const PARTIAL_FILE_VERSION: u32 = 3;
+pub const PARTIAL_FILE_VERSION: u32 = 4;
 const MAGIC: &[u8; 8] = b"DETPPART";
 const HEADER_BYTES: usize = 64;
 
@@ -163,6 +165,9 @@ pub struct Partial {
     /// The direct light of this shard's points ([`Shard::points`]), in their order; None
     /// with `--direct detp`.
     pub direct: Option<DirectLight>,
+    /// The paths of this shard's points by other geometry, in their order; None where the
+    /// run takes none.
+    pub near: Option<NearPaths>,
     /// `(b, power)`: batch b's Σ crossing power per point and ring (W, RGB; point-major),
     /// batches increasing.
     pub sums: Vec<(usize, Vec<DVec3>)>,
@@ -211,7 +216,7 @@ pub fn job_digest(scene: &Scene, points: &Points, options: &Options, command: &s
     }
     // Debug forms are exact for these (integers, and floats printed to round trip).
     let settings = format!(
-        "{:?}|{}|{}|{}|{}|{}|{:?}|{}|{}|{:?}|{}|{}",
+        "{:?}|{}|{}|{}|{}|{}|{:?}|{}|{}|{:?}|{}|{}|{}",
         options.method,
         options.photons,
         options.radius,
@@ -224,6 +229,7 @@ pub fn job_digest(scene: &Scene, points: &Points, options: &Options, command: &s
         options.direct_samples,
         options.clip_sectors,
         options.batches,
+        options.near_paths,
     );
     h.update(settings.as_bytes());
     h.digest()
@@ -260,6 +266,7 @@ pub fn write_partial_file(
         "index_report": part.index_report,
         "phases": part.phases,
         "direct_counts": part.direct.as_ref().map(|d| [d.shadow_rays, d.area_samples]),
+        "near_counts": part.near.as_ref().map(|n| n.counts.to_array()),
     });
     let description = serde_json::to_vec(&description).expect("JSON of plain values");
     let flags = u32::from(part.shared.is_some())
@@ -268,7 +275,8 @@ pub fn write_partial_file(
             4
         } else {
             0
-        };
+        }
+        | if part.near.is_some() { 8 } else { 0 };
     let mut out = Vec::with_capacity(
         HEADER_BYTES
             + description.len()
@@ -302,6 +310,10 @@ pub fn write_partial_file(
     if let Some(d) = &part.direct {
         vectors(&mut out, &d.irradiance);
         vectors(&mut out, &d.standard_error);
+    }
+    if let Some(n) = &part.near {
+        vectors(&mut out, &n.irradiance);
+        vectors(&mut out, &n.standard_error);
     }
     let checksum = xxhash_rust::xxh3::xxh3_64(&out);
     out.extend_from_slice(&checksum.to_le_bytes());
@@ -463,8 +475,13 @@ pub fn open_partial_file(path: &Path) -> Result<OpenPartialFile, PartialFileErro
         shadow_rays: described.direct_counts[0],
         area_samples: described.direct_counts[1],
     });
+    let near = (header.flags & 8 != 0).then(|| NearPaths {
+        irradiance: c.vectors(owned),
+        standard_error: c.vectors(owned),
+        counts: NearCounts::from_array(described.near_counts),
+    });
     let command = described.command.clone();
-    let part = described.into_part(&header, shared, direct);
+    let part = described.into_part(&header, shared, direct, near);
     Ok(OpenPartialFile {
         file: PartialFile {
             digest: header.digest,
@@ -527,21 +544,21 @@ impl Header {
             reserved: c.u32(),
             described: c.u64(),
         };
-        let (shared, direct) = (header.flags & 1 != 0, header.flags & 2 != 0);
+        let (shared, direct, near) = (
+            header.flags & 1 != 0,
+            header.flags & 2 != 0,
+            header.flags & 8 != 0,
+        );
         let slots = header.slots();
         // Sizes in u128, so that no header, however damaged, overflows them.
         let expected = HEADER_BYTES as u128
             + u128::from(header.described)
             + u128::from(header.held) * (4 + 24 * slots)
             + if shared { 8 * slots } else { 0 }
-            + if direct {
-                48 * u128::from(header.owned())
-            } else {
-                0
-            }
+            + 48 * u128::from(header.owned()) * u128::from(u8::from(direct) + u8::from(near))
             + 8;
         let levels_valid = (1..=MAX_LEVELS as u32).contains(&header.levels) && header.reserved == 0;
-        if expected != u128::from(size) || header.flags > 7 || !levels_valid {
+        if expected != u128::from(size) || header.flags > 15 || !levels_valid {
             return Err(format!(
                 "damaged or truncated: the header implies {expected} bytes, the file has {size}"
             ));
@@ -554,7 +571,7 @@ impl Header {
         u128::from(self.points) * u128::from(self.levels)
     }
 
-    /// Points this shard owns (its direct light's).
+    /// Points this shard owns (its direct light's and paths').
     fn owned(&self) -> u64 {
         if self.count > 0 && self.points > u64::from(self.index) {
             (self.points - u64::from(self.index) - 1) / u64::from(self.count) + 1
@@ -607,16 +624,18 @@ struct Described {
     index_report: Option<(usize, serde_json::Value)>,
     phases: serde_json::Map<String, serde_json::Value>,
     direct_counts: [u64; 2],
+    near_counts: [u64; 4],
 }
 
 impl Described {
-    /// The part the description and `header` describe, holding `shared` and `direct`
-    /// and no sums yet.
+    /// The part the description and `header` describe, holding `shared`, `direct` and
+    /// `near`, and no sums yet.
     fn into_part(
         self,
         header: &Header,
         shared: Option<Shared>,
         direct: Option<DirectLight>,
+        near: Option<NearPaths>,
     ) -> Partial {
         Partial {
             shard: Shard {
@@ -645,6 +664,7 @@ impl Described {
             phases: self.phases,
             shared,
             direct,
+            near,
             sums: Vec::new(),
         }
     }
@@ -684,6 +704,7 @@ impl Described {
                 .map_err(|_| "index_report")?,
             phases: object("phases")?,
             direct_counts: serde_json::from_value(d["direct_counts"].clone()).unwrap_or([0, 0]),
+            near_counts: serde_json::from_value(d["near_counts"].clone()).unwrap_or([0; 4]),
         })
     }
 }

@@ -9,6 +9,7 @@
 //! the pilot that measures the landing density), nothing is printed or written.
 
 use super::direct::{direct_irradiance_of_shard, DirectLight};
+use super::near::{self, near_paths, NearPaths};
 use super::radius::RadiusRule;
 use super::{
     check_memory, DirectMode, EstimateError, MethodChoice, Options, PhaseClock, Progress, Shard,
@@ -211,6 +212,8 @@ pub(super) struct Plan<'a> {
     pub support: DiscSupport,
     /// Computed only where it is needed: the whole run, or shard 0.
     pub direct: Option<DirectLight>,
+    /// The paths of the shard's points by other geometry ([`super::near`]).
+    pub near: Option<NearPaths>,
     pub notes: Vec<String>,
     pub stats: Stats,
     pub phases: PhaseClock,
@@ -784,7 +787,7 @@ pub(super) fn plan<'a>(
         stream,
         keep,
         levels,
-        notes,
+        mut notes,
         mut stats,
         mut phases,
     } = front(scene, bvh, points, options)?;
@@ -808,6 +811,21 @@ pub(super) fn plan<'a>(
         scene, bvh, &points, options, shard, direct, progress, &mut stats,
     );
     phases.lap("direct_seconds");
+    let near = near_paths(
+        scene,
+        bvh,
+        &points,
+        options,
+        shard,
+        radius,
+        source.photons,
+        method,
+        progress,
+    )?;
+    if let Some(n) = &near {
+        notes.push(near::note(&n.counts, radius));
+    }
+    phases.lap("near_paths_seconds");
     stats.insert("seed".into(), json!(options.seed));
     stats.insert("q".into(), json!(options.q));
     stats.insert("direct_light".into(), json!(options.direct.to_string()));
@@ -836,6 +854,7 @@ pub(super) fn plan<'a>(
         discs,
         support,
         direct,
+        near,
         notes,
         stats,
         phases,

@@ -14,7 +14,8 @@ use crate::detp::Method;
 use crate::embree::TriangleScene;
 use crate::estimate::direct::{direct_irradiance, DirectLight, DirectSamples};
 use crate::estimate::{
-    estimate_with_direct, DirectMode, EstimateError, MethodChoice, Neighbours, Options,
+    estimate_with_direct, DirectMode, EstimateError, MethodChoice, NearPathCount, Neighbours,
+    Options,
 };
 use crate::reference::{irradiance as path_traced, ReferenceResult, ReferenceSettings};
 use crate::scene::Scene;
@@ -43,6 +44,8 @@ pub struct CompareSettings {
     pub seed: u64,
     pub max_bounces: u8,
     pub memory_limit: u64,
+    /// Paths at the DETP runs' points by other geometry.
+    pub near_paths: NearPathCount,
 }
 
 /// What produced a row.
@@ -317,6 +320,7 @@ pub fn run(
         max_bounces: settings.max_bounces,
         memory_limit: settings.memory_limit,
         direct: DirectMode::ShadowRays,
+        near_paths: settings.near_paths,
         ..Options::default()
     };
     let mut rows = Vec::new();
