@@ -44,7 +44,7 @@ impl BatchRun {
                     &self.sums,
                     plan.photon_power,
                     plan.support.areas(),
-                    plan.rule,
+                    (plan.radius, plan.rule),
                     plan.direct.as_ref(),
                 );
                 batches::p95_relative_error(&estimates.irradiance, &estimates.stated_error())

@@ -10,19 +10,20 @@ use super::partial::{PartCounts, Partial};
 use super::radius::{choose, PointEstimates, RadiusRule};
 use super::{Estimate, EstimateError};
 use crate::detp::batches::{self, BatchSums};
+use crate::detp::clip::level_squared;
 use crate::detp::{IndexReport, Method};
 use glam::DVec3;
 use serde_json::json;
 use std::ops::Range;
 
-/// Each point's estimate from the batches done so far (areas per point and level; each
-/// photon's emitted power `photon_power`, W), with the direct light added to the
-/// irradiance and its standard error.
+/// Each point's estimate from the batches done so far (areas per point and level, of discs
+/// of outer radius `radius`, m; each photon's emitted power `photon_power`, W), with the
+/// direct light added to the irradiance and its standard error.
 pub(super) fn combine(
     sums: &BatchSums,
     photon_power: DVec3,
     areas: &[f64],
-    rule: RadiusRule,
+    (radius, rule): (f32, RadiusRule),
     direct: Option<&DirectLight>,
 ) -> PointEstimates {
     let mut estimates = choose(
@@ -32,6 +33,7 @@ pub(super) fn combine(
         sums.levels,
         rule,
         photon_power,
+        f64::from(level_squared(radius, 0)) * std::f64::consts::PI,
     );
     add_direct(
         direct,
@@ -59,7 +61,7 @@ pub fn finish(parts: &[Partial]) -> Result<Estimate, EstimateError> {
         &sums,
         first.photon_power,
         areas,
-        first.rule,
+        (first.radius, first.rule),
         direct.as_ref(),
     );
     let near = near_of_every_point(parts, first.points)?;
@@ -102,7 +104,7 @@ pub fn finish_in_blocks(
             &sums,
             first.photon_power,
             &areas[points.start * levels..points.end * levels],
-            first.rule,
+            (first.radius, first.rule),
             block_direct.as_ref(),
         );
         estimates.irradiance.extend(block_estimates.irradiance);

@@ -13,10 +13,11 @@
 //!
 //! The rule is Lepski's intersection of confidence intervals over the levels, largest
 //! radius first: a level is taken when its mean agrees, within [`AGREEMENT`] paired
-//! standard errors, with every smaller level that holds enough crossings to be trusted
-//! ([`MIN_EFFECTIVE_CROSSINGS`]); the largest level that does is the point's radius. So
-//! an open surface keeps the largest disc (the least noise), and a pocket shrinks its disc
-//! until the estimate stops moving.
+//! standard errors ([`AGREEMENT_WHERE_CLIPPED`] where geometry cut the outer disc's
+//! support, the one place bias is likely), with every smaller level that holds enough
+//! crossings to be trusted ([`MIN_EFFECTIVE_CROSSINGS`]); the largest level that does is
+//! the point's radius. So an open surface keeps the largest disc (the least noise), and a
+//! pocket shrinks its disc until the estimate stops moving.
 //!
 //! The bias that remains at the chosen level l is estimated from its paired difference Δ
 //! with the next trusted smaller level m, read as the d² term of a smooth irradiance's
@@ -35,10 +36,16 @@ use crate::detp::clip::level_squared;
 use glam::DVec3;
 use rayon::prelude::*;
 
-/// Paired standard errors within which a level must agree with every trusted smaller one.
-/// Chosen by measurement on the Cornell box, the room and the dining room (docs/methods.md,
-/// "A radius for each point").
-pub const AGREEMENT: f64 = 4.5;
+/// Paired standard errors within which a level must agree with every trusted smaller one,
+/// where the outer disc is whole (no geometry within d cut it). By chance alone, with
+/// Gaussian batches, |t₁₅| exceeds 4.5 at odds of 4.2·10⁻⁴ and 5.5 at 6.1·10⁻⁵: with up to
+/// five comparisons a point, one point in two runs of 256 leaves its disc at 4.5, one in
+/// twelve runs at 5.5. Chosen by measurement on the Cornell box, the room and the dining
+/// room (docs/methods.md, "A radius for each point").
+pub const AGREEMENT: f64 = 5.5;
+/// The same where geometry cuts the outer disc: there the bias a smaller disc escapes is
+/// likely (a pocket, a slot, a seat by its slats), so the rule asks for less evidence.
+pub const AGREEMENT_WHERE_CLIPPED: f64 = 4.5;
 /// Effective crossings, (mean/se)² of the batch estimates, a level needs before it can
 /// overrule a larger one: below it the batches' spread is too rough an estimate of the
 /// noise (a disc with two crossings in sixteen batches reads "significantly" unlike its
@@ -99,6 +106,7 @@ pub fn stated_error(standard_error: &[DVec3], bias: &[DVec3]) -> Vec<DVec3> {
 /// crossing more or less would move its estimate, so that a disc that saw no crossing (or
 /// a handful, all alike) does not claim an exact 0. It is a property of the run, not of
 /// the other points, so a point's estimate does not depend on which points run with it.
+/// `whole_area` is the outer disc's area uncut, π d² (m²): a support below it is clipped.
 pub fn choose(
     sums: &[Vec<DVec3>],
     batches: usize,
@@ -106,13 +114,14 @@ pub fn choose(
     levels: usize,
     rule: RadiusRule,
     crossing_power: DVec3,
+    whole_area: f64,
 ) -> PointEstimates {
     let points = areas.len() / levels.max(1);
     let per_point: Vec<(DVec3, DVec3, DVec3, u8)> = (0..points)
         .into_par_iter()
         .map(|p| {
             let own = &areas[p * levels..(p + 1) * levels];
-            point(sums, batches, own, p, rule, crossing_power)
+            point(sums, batches, own, p, rule, crossing_power, whole_area)
         })
         .collect();
     let mut out = PointEstimates::default();
@@ -143,6 +152,7 @@ fn point(
     p: usize,
     rule: RadiusRule,
     crossing_power: DVec3,
+    whole_area: f64,
 ) -> (DVec3, DVec3, DVec3, u8) {
     let levels = areas.len();
     let k = sums.len();
@@ -177,6 +187,12 @@ fn point(
         .collect();
     let paired =
         |l: usize, m: usize| mean_and_se((0..k).map(|b| x[b * levels + l] - x[b * levels + m]), k);
+    // Relative slack for the sum over sectors' rounding.
+    let agreement = if areas[0] < whole_area * (1.0 - 1e-9) {
+        AGREEMENT_WHERE_CLIPPED
+    } else {
+        AGREEMENT
+    };
     let chosen = match rule {
         RadiusRule::Fixed => 0,
         RadiusRule::PerPoint if k < MIN_BATCHES_TO_SELECT => 0,
@@ -185,7 +201,7 @@ fn point(
                 trusted[l]
                     && (l + 1..levels).filter(|&m| trusted[m]).all(|m| {
                         let (d, se) = paired(l, m);
-                        d.element_sum().abs() <= AGREEMENT * se.element_sum()
+                        d.element_sum().abs() <= agreement * se.element_sum()
                     })
             })
             .unwrap_or(0),
@@ -256,10 +272,57 @@ mod tests {
     }
 
     #[test]
+    fn a_clipped_disc_leaves_its_outer_level_on_less_evidence_than_a_whole_one() {
+        let a = areas(3);
+        // The outer disc reads 5 % above the two smaller levels, which agree exactly; the
+        // outer ring's noise (±4.84 %, alternating by batch) puts that at 5 paired standard
+        // errors: x_b0 − x_b1 = 0.05 + 0.8·n_b, se = 0.8·0.0484·√(16/15)/4.
+        let sums = sums_for(&[1.05, 1.0, 1.0], &a, BATCHES, |b, r| {
+            if r == 0 {
+                0.0484 * if b % 2 == 0 { 1.0 } else { -1.0 }
+            } else {
+                0.0
+            }
+        });
+        let t = 0.05 / (0.8 * 0.0484 * (16.0f64 / 15.0).sqrt() / 4.0);
+        assert!(AGREEMENT_WHERE_CLIPPED < t && t < AGREEMENT, "{t}");
+        let whole = choose(
+            &sums,
+            BATCHES,
+            &a,
+            3,
+            RadiusRule::PerPoint,
+            DVec3::ZERO,
+            a[0],
+        );
+        assert_eq!(whole.level, vec![0]);
+        // The same crossings on a support that geometry cut to half the disc.
+        let cut = choose(
+            &sums,
+            BATCHES,
+            &a,
+            3,
+            RadiusRule::PerPoint,
+            DVec3::ZERO,
+            2.0 * a[0],
+        );
+        assert_eq!(cut.level, vec![1]);
+        assert!((cut.irradiance[0].x - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
     fn a_smooth_point_keeps_the_largest_disc_and_its_bias_is_small() {
         let a = areas(5);
         let sums = sums_for(&[2.0; 5], &a, BATCHES, wiggle(0.01));
-        let got = choose(&sums, BATCHES, &a, 5, RadiusRule::PerPoint, DVec3::ZERO);
+        let got = choose(
+            &sums,
+            BATCHES,
+            &a,
+            5,
+            RadiusRule::PerPoint,
+            DVec3::ZERO,
+            a[0],
+        );
         assert_eq!(got.level, vec![0]);
         assert!((got.irradiance[0].x - 2.0).abs() < 0.02);
         assert!(got.bias[0].x < 0.05, "{}", got.bias[0]);
@@ -272,12 +335,20 @@ mod tests {
         let a = areas(5);
         let profile = [4.0, 2.5, 1.0, 1.0, 1.0];
         let sums = sums_for(&profile, &a, BATCHES, wiggle(0.002));
-        let got = choose(&sums, BATCHES, &a, 5, RadiusRule::PerPoint, DVec3::ZERO);
+        let got = choose(
+            &sums,
+            BATCHES,
+            &a,
+            5,
+            RadiusRule::PerPoint,
+            DVec3::ZERO,
+            a[0],
+        );
         assert_eq!(got.level, vec![2]);
         assert!((got.irradiance[0].x - 1.0).abs() < 0.01);
         // The fixed rule keeps the paper's disc and says how far off it is: Richardson
         // from level 1, (4 − 2.5)·4/3 = 2.
-        let fixed = choose(&sums, BATCHES, &a, 5, RadiusRule::Fixed, DVec3::ZERO);
+        let fixed = choose(&sums, BATCHES, &a, 5, RadiusRule::Fixed, DVec3::ZERO, a[0]);
         assert_eq!(fixed.level, vec![0]);
         assert!((fixed.bias[0].x - 2.0).abs() < 0.05, "{}", fixed.bias[0]);
         assert!((fixed.stated_error()[0].x - 2.0).abs() < 0.06);
@@ -290,7 +361,7 @@ mod tests {
         let c = 0.4;
         let profile: Vec<f64> = (0..4).map(|l| 1.0 + c * a[l]).collect();
         let sums = sums_for(&profile, &a, BATCHES, |_, _| 0.0);
-        let fixed = choose(&sums, BATCHES, &a, 4, RadiusRule::Fixed, DVec3::ZERO);
+        let fixed = choose(&sums, BATCHES, &a, 4, RadiusRule::Fixed, DVec3::ZERO, a[0]);
         assert!((fixed.bias[0].x - c).abs() < 1e-9, "{}", fixed.bias[0]);
     }
 
@@ -307,7 +378,15 @@ mod tests {
                 DVec3::ZERO
             };
         }
-        let got = choose(&sums, BATCHES, &a, 3, RadiusRule::PerPoint, DVec3::ZERO);
+        let got = choose(
+            &sums,
+            BATCHES,
+            &a,
+            3,
+            RadiusRule::PerPoint,
+            DVec3::ZERO,
+            a[0],
+        );
         assert_eq!(got.level, vec![0]);
     }
 
@@ -316,7 +395,15 @@ mod tests {
         // Batch sums b for b = 0..3 over area 1 in a run of 16 batches: estimates 16·b,
         // mean 24, sample sd 16·√(5/3), se sd/2.
         let sums: Vec<Vec<DVec3>> = (0..4).map(|b| vec![DVec3::splat(f64::from(b))]).collect();
-        let got = choose(&sums, BATCHES, &[1.0], 1, RadiusRule::PerPoint, DVec3::ZERO);
+        let got = choose(
+            &sums,
+            BATCHES,
+            &[1.0],
+            1,
+            RadiusRule::PerPoint,
+            DVec3::ZERO,
+            1.0,
+        );
         assert!((got.irradiance[0].x - 24.0).abs() < 1e-9);
         let sd = 16.0 * (5.0f64 / 3.0).sqrt();
         assert!((got.standard_error[0].x - sd / 2.0).abs() < 1e-9);
@@ -328,13 +415,29 @@ mod tests {
         // the run's mean power would add, p̄·B/(A·k) = 0.5·16/(0.25·16).
         let a = [0.25];
         let sums = vec![vec![DVec3::ZERO]; BATCHES];
-        let got = choose(&sums, BATCHES, &a, 1, RadiusRule::Fixed, DVec3::splat(0.5));
+        let got = choose(
+            &sums,
+            BATCHES,
+            &a,
+            1,
+            RadiusRule::Fixed,
+            DVec3::splat(0.5),
+            a[0],
+        );
         assert_eq!(got.irradiance[0], DVec3::ZERO);
         assert_eq!(got.standard_error[0], DVec3::splat(2.0));
         // A disc with plenty of crossings keeps its spread.
         let sums = sums_for(&[3.0], &a, BATCHES, wiggle(0.1));
-        let plain = choose(&sums, BATCHES, &a, 1, RadiusRule::Fixed, DVec3::ZERO);
-        let floored = choose(&sums, BATCHES, &a, 1, RadiusRule::Fixed, DVec3::splat(1e-3));
+        let plain = choose(&sums, BATCHES, &a, 1, RadiusRule::Fixed, DVec3::ZERO, a[0]);
+        let floored = choose(
+            &sums,
+            BATCHES,
+            &a,
+            1,
+            RadiusRule::Fixed,
+            DVec3::splat(1e-3),
+            a[0],
+        );
         assert_eq!(plain.standard_error, floored.standard_error);
     }
 
@@ -342,7 +445,15 @@ mod tests {
     fn one_level_estimates_no_bias() {
         let a = areas(1);
         let sums = sums_for(&[3.0], &a, BATCHES, wiggle(0.1));
-        let got = choose(&sums, BATCHES, &a, 1, RadiusRule::PerPoint, DVec3::ZERO);
+        let got = choose(
+            &sums,
+            BATCHES,
+            &a,
+            1,
+            RadiusRule::PerPoint,
+            DVec3::ZERO,
+            a[0],
+        );
         assert!(got.bias[0].is_nan());
         assert_eq!(got.stated_error(), got.standard_error);
     }
