@@ -23,9 +23,10 @@ use crate::scene::Scene;
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
-/// Triangles within reach beyond which a point counts as by other geometry (at distance 0)
-/// without measuring each (a leaf in a crown, a shelf of books).
-const MOST_NEAR: usize = 4096;
+/// Triangles one point query gathers at most: where more lie within reach (a leaf in a
+/// crown, a finely meshed table top), the query looks again at a quarter of the distance,
+/// so a point costs a few small queries however dense its surroundings.
+const MOST_NEAR: usize = 256;
 /// Cosine above which a triangle faces the way the point's surface does: with its plane
 /// through the point, it is that surface (a coplanar neighbour), not other geometry.
 const SAME_FACING: f32 = 0.999;
@@ -115,6 +116,10 @@ pub fn near_paths(
                 .unwrap_or(usize::MAX),
         ),
     };
+    if budget == 0 {
+        // Too few photons to afford one point's paths: nothing to rank.
+        return Ok(None);
+    }
     let distance = other_geometry_distance(scene, bvh, &points.positions, &points.normals, reach);
     let mut near: Vec<usize> = (0..distance.len())
         .filter(|&i| distance[i] < reach)
@@ -187,16 +192,23 @@ pub fn note(counts: &NearCounts, reach: f32) -> String {
     } else {
         String::new()
     };
+    let points = match counts.chosen_points {
+        1 => "the 1 point".to_string(),
+        n => format!("each of {n} points"),
+    };
     format!(
-        "near paths: {} paths at each of {} points with other geometry within d = {reach:.5} m, combined with DETP by their error bars{budget}",
-        counts.paths_per_point, counts.chosen_points
+        "near paths: {} paths at {points} with other geometry within d = {reach:.5} m, combined with DETP by their error bars{budget}",
+        counts.paths_per_point
     )
 }
 
 /// Each point's distance (m) to the nearest triangle within `reach` that is neither on the
 /// point's own surface (coplanar and facing alike) nor wholly behind its tangent plane;
-/// infinity where there is none, 0 where more than [`MOST_NEAR`] triangles are within
-/// reach.
+/// infinity where there is none. Where more than [`MOST_NEAR`] triangles lie within reach,
+/// the distance is sought within a quarter of it, and so on: exact where such a triangle lies
+/// within the last distance looked at, else that distance, a lower bound (the point counts
+/// as by other geometry, ranked by the bound); 0 where even the snapping tolerance holds
+/// too many.
 pub fn other_geometry_distance(
     scene: &Scene,
     bvh: &TriangleScene,
@@ -205,24 +217,34 @@ pub fn other_geometry_distance(
     reach: f32,
 ) -> Vec<f32> {
     let tolerance = PLANE_SHARE * scene.bounds.diagonal();
+    let other = |p: Vec3, n: Vec3, id: u32| {
+        let corners = scene.triangle_vertices(id);
+        let [a, b, c] = corners;
+        let facing = (b - a).cross(c - a).normalize_or_zero();
+        let own = facing.dot(n).abs() > SAME_FACING && (a - p).dot(facing).abs() < tolerance;
+        let behind = corners.iter().all(|&v| (v - p).dot(n) < tolerance);
+        (!own && !behind).then(|| (nearest_on_triangle(p, a, b, c) - p).length())
+    };
     positions
         .par_iter()
         .zip(normals)
         .map_init(Vec::new, |ids, (&p, &n)| {
-            if !bvh.triangles_near(p, reach, MOST_NEAR, ids) {
-                return 0.0;
+            let mut within = reach;
+            while !bvh.triangles_near(p, within, MOST_NEAR, ids) {
+                within *= 0.25;
+                if within < tolerance {
+                    return 0.0;
+                }
             }
-            ids.iter()
-                .filter_map(|&id| {
-                    let corners = scene.triangle_vertices(id);
-                    let [a, b, c] = corners;
-                    let facing = (b - a).cross(c - a).normalize_or_zero();
-                    let own =
-                        facing.dot(n).abs() > SAME_FACING && (a - p).dot(facing).abs() < tolerance;
-                    let behind = corners.iter().all(|&v| (v - p).dot(n) < tolerance);
-                    (!own && !behind).then(|| (nearest_on_triangle(p, a, b, c) - p).length())
-                })
-                .fold(f32::INFINITY, f32::min)
+            let nearest = ids
+                .iter()
+                .filter_map(|&id| other(p, n, id))
+                .fold(f32::INFINITY, f32::min);
+            match nearest {
+                x if x < within => x,
+                _ if within < reach => within,
+                _ => f32::INFINITY,
+            }
         })
         .collect()
 }
