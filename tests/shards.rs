@@ -54,14 +54,26 @@ fn shards(
         .collect()
 }
 
-fn merge(parts: &[PathBuf], outs: &[&Path]) -> Output {
+/// `detp merge PARTS --out OUT…`.
+fn merge_args(parts: &[PathBuf], outs: &[&Path]) -> Vec<String> {
     let mut args: Vec<String> = vec!["merge".into()];
     args.extend(parts.iter().map(|p| text(p)));
     for o in outs {
         args.extend(["--out".into(), text(o)]);
     }
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    detp(&args)
+    args
+}
+
+fn merge(parts: &[PathBuf], outs: &[&Path]) -> Output {
+    let args = merge_args(parts, outs);
+    detp(&args.iter().map(String::as_str).collect::<Vec<_>>())
+}
+
+/// `detp merge PARTS --out OUT… --stats STATS`, which must succeed.
+fn merge_with_stats(parts: &[PathBuf], outs: &[&Path], stats: &Path) {
+    let mut args = merge_args(parts, outs);
+    args.extend(["--stats".into(), text(stats)]);
+    detp_ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
 }
 
 fn strings(args: &[&str]) -> Vec<String> {
@@ -127,17 +139,7 @@ fn four_shards_in_any_order_merge_to_the_single_run_csv_glb_and_exr() {
     detp_threads(2, &whole);
     let parts = shards(d, "lit", &job, 4, 2, &[2, 0, 3, 1]);
     let (csv, glb, json) = (d.join("m.csv"), d.join("m.glb"), d.join("m.json"));
-    let mut args: Vec<String> = vec!["merge".into()];
-    args.extend(parts.iter().map(|p| text(p)));
-    args.extend(strings(&[
-        "--out",
-        &text(&csv),
-        "--out",
-        &text(&glb),
-        "--stats",
-        &text(&json),
-    ]));
-    detp_ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    merge_with_stats(&parts, &[&csv, &glb], &json);
     same_bytes(&single_csv, &csv);
     same_bytes(&single_glb, &glb);
     assert_eq!(lasting_stats(&d.join("single.json")), lasting_stats(&json));
@@ -255,15 +257,7 @@ fn shards_trace_their_own_points_paths_and_merge_to_the_single_run() {
     );
     let parts = shards(d, "near", &job(&single), 3, 2, &[1, 2, 0]);
     let (merged, merged_stats) = (d.join("merged.csv"), d.join("merged.json"));
-    let mut args: Vec<String> = vec!["merge".into()];
-    args.extend(parts.iter().map(|p| text(p)));
-    args.extend(strings(&[
-        "--out",
-        &text(&merged),
-        "--stats",
-        &text(&merged_stats),
-    ]));
-    detp_ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    merge_with_stats(&parts, &[&merged], &merged_stats);
     same_bytes(&single, &merged);
     assert_eq!(
         lasting_stats(&stats)["near_paths"],
@@ -725,15 +719,8 @@ fn a_clip_stage_clips_each_disc_once_and_its_trace_shards_merge_to_the_single_ru
         parts.push(part);
     }
     let merged_stats = d.join("merged.json");
-    let mut args: Vec<String> = vec!["merge".into()];
-    args.extend(parts.iter().rev().map(|p| text(p)));
-    args.extend(strings(&[
-        "--out",
-        &text(&out),
-        "--stats",
-        &text(&merged_stats),
-    ]));
-    detp_ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    parts.reverse();
+    merge_with_stats(&parts, &[&out], &merged_stats);
     same_bytes(&single, &out);
     assert_eq!(lasting_stats(&merged_stats), single_stats);
 

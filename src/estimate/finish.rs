@@ -5,7 +5,7 @@
 //! arithmetic on plain data: nothing is traced, printed or written.
 
 use super::direct::DirectLight;
-use super::near::{self, NearCounts, NearPaths};
+use super::near::{self, NearPaths};
 use super::partial::{PartCounts, Partial};
 use super::radius::{choose, PointEstimates, RadiusRule};
 use super::{Estimate, EstimateError};
@@ -207,11 +207,7 @@ fn near_of_every_point(
     let Some(first) = parts.iter().find_map(|p| p.near.as_ref()) else {
         return Ok(None);
     };
-    // What the run chose, the same in every part; the paths traced add up.
-    let chosen = NearCounts {
-        paths_traced: 0,
-        ..first.counts
-    };
+    let chosen = first.counts.choice();
     let mut whole = NearPaths {
         irradiance: vec![DVec3::ZERO; points],
         standard_error: vec![DVec3::ZERO; points],
@@ -222,10 +218,7 @@ fn near_of_every_point(
         let fits = |n: &&NearPaths| {
             n.irradiance.len() == owned.len()
                 && n.standard_error.len() == owned.len()
-                && NearCounts {
-                    paths_traced: 0,
-                    ..n.counts
-                } == chosen
+                && n.counts.choice() == chosen
         };
         let Some(n) = part.near.as_ref().filter(fits) else {
             return Err(EstimateError::Internal(format!(

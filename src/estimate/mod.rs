@@ -16,10 +16,10 @@
 //! ```
 //!
 //! One file a stage — `plan`, `batches`, `finish`, with the per-point statistics in
-//! `radius` and the paths in `near` — and plain data between them (`plan::Plan`, [`Partial`]). A run may be split
-//! by its batches (`partial`): [`estimate_shard`] computes one shard's batches, and
-//! [`finish`] combines the parts of all shards — or the one part of a whole run — into the
-//! estimate, so that both give the same bits.
+//! `radius` and the paths in `near` — and plain data between them (`plan::Plan`,
+//! [`Partial`]). A run may be split by its batches (`partial`): [`estimate_shard`]
+//! computes one shard's batches, and [`finish`] combines the parts of all shards — or the
+//! one part of a whole run — into the estimate, so that both give the same bits.
 //!
 //! The two peers run in the same pipeline, on the same photons and direct light: the
 //! landing estimator batch by batch like DETP (its sums add up over photons), the photon

@@ -66,6 +66,14 @@ pub struct NearCounts {
 }
 
 impl NearCounts {
+    /// What the run chose, the same in every part (the paths traced add up instead).
+    pub fn choice(self) -> NearCounts {
+        NearCounts {
+            paths_traced: 0,
+            ..self
+        }
+    }
+
     pub fn to_array(self) -> [u64; 4] {
         [
             u64::from(self.paths_per_point),
@@ -120,54 +128,17 @@ pub fn near_paths(
         // Too few photons to afford one point's paths: nothing to rank.
         return Ok(None);
     }
-    let distance = other_geometry_distance(scene, bvh, &points.positions, &points.normals, reach);
-    let mut near: Vec<usize> = (0..distance.len())
-        .filter(|&i| distance[i] < reach)
-        .collect();
-    let near_points = near.len() as u64;
-    near.sort_by(|&a, &b| distance[a].total_cmp(&distance[b]).then(a.cmp(&b)));
-    near.truncate(budget);
-    let mut chosen = vec![false; distance.len()];
-    for &i in &near {
-        chosen[i] = true;
-    }
+    let (chosen, near_points, chosen_points) = choice(scene, bvh, points, reach, budget);
     let owned: Vec<usize> = shard.points(points.len()).collect();
     let traced: Vec<usize> = owned.iter().copied().filter(|&i| chosen[i]).collect();
-    progress(Progress::Begin {
-        phase: "path tracing the points by other geometry",
-        total: traced.len() as u64,
-        unit: "points",
-    });
-    let settings = ReferenceSettings {
-        spp: per_point,
-        max_spp: per_point.saturating_mul(4),
-        tail_limit: DEFAULT_TAIL_LIMIT,
-        seed: options.seed ^ NEAR_SEED,
-        max_depth: u32::from(options.max_bounces),
-    };
-    let result = reference::irradiance_of_indices(
-        scene,
-        bvh,
-        &traced
-            .iter()
-            .map(|&i| points.positions[i])
-            .collect::<Vec<_>>(),
-        &traced
-            .iter()
-            .map(|&i| points.normals[i])
-            .collect::<Vec<_>>(),
-        &traced.iter().map(|&i| i as u64).collect::<Vec<_>>(),
-        &settings,
-        &|n| progress(Progress::Advance(n)),
-    );
-    progress(Progress::End);
+    let result = trace(scene, bvh, points, &traced, per_point, options, progress);
     let mut paths = NearPaths {
         irradiance: vec![DVec3::ZERO; owned.len()],
         standard_error: vec![DVec3::ZERO; owned.len()],
         counts: NearCounts {
             paths_per_point: per_point,
             near_points,
-            chosen_points: near.len() as u64,
+            chosen_points,
             paths_traced: result.tails.iter().map(|t| u64::from(t.paths)).sum(),
         },
     };
@@ -180,6 +151,66 @@ pub fn near_paths(
         }
     }
     Ok(Some(paths))
+}
+
+/// `per_point` paths (4× where the pilot shows a heavy tail) at each of `points`' points
+/// `traced`, keyed by the seed and each point's index.
+fn trace(
+    scene: &Scene,
+    bvh: &TriangleScene,
+    points: &Points,
+    traced: &[usize],
+    per_point: u32,
+    options: &Options,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> reference::ReferenceResult {
+    progress(Progress::Begin {
+        phase: "path tracing the points by other geometry",
+        total: traced.len() as u64,
+        unit: "points",
+    });
+    let settings = ReferenceSettings {
+        spp: per_point,
+        max_spp: per_point.saturating_mul(4),
+        tail_limit: DEFAULT_TAIL_LIMIT,
+        seed: options.seed ^ NEAR_SEED,
+        max_depth: u32::from(options.max_bounces),
+    };
+    let gathered = |of: &dyn Fn(usize) -> Vec3| traced.iter().map(|&i| of(i)).collect::<Vec<_>>();
+    let result = reference::irradiance_of_indices(
+        scene,
+        bvh,
+        &gathered(&|i| points.positions[i]),
+        &gathered(&|i| points.normals[i]),
+        &traced.iter().map(|&i| i as u64).collect::<Vec<_>>(),
+        &settings,
+        &|n| progress(Progress::Advance(n)),
+    );
+    progress(Progress::End);
+    result
+}
+
+/// Which points take paths: those by other geometry within `reach`, the nearest first, at
+/// most `budget` of them; with how many were by other geometry and how many were taken.
+fn choice(
+    scene: &Scene,
+    bvh: &TriangleScene,
+    points: &Points,
+    reach: f32,
+    budget: usize,
+) -> (Vec<bool>, u64, u64) {
+    let distance = other_geometry_distance(scene, bvh, &points.positions, &points.normals, reach);
+    let mut near: Vec<usize> = (0..distance.len())
+        .filter(|&i| distance[i] < reach)
+        .collect();
+    let near_points = near.len() as u64;
+    near.sort_by(|&a, &b| distance[a].total_cmp(&distance[b]).then(a.cmp(&b)));
+    near.truncate(budget);
+    let mut chosen = vec![false; distance.len()];
+    for &i in &near {
+        chosen[i] = true;
+    }
+    (chosen, near_points, near.len() as u64)
 }
 
 /// The run's note on its paths.

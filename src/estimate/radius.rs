@@ -260,6 +260,17 @@ mod tests {
             .collect()
     }
 
+    /// [`choose`] for sums whose outer disc is whole (its support the disc's own area).
+    fn whole_disc(
+        sums: &[Vec<DVec3>],
+        areas: &[f64],
+        levels: usize,
+        rule: RadiusRule,
+        crossing_power: DVec3,
+    ) -> PointEstimates {
+        choose(sums, BATCHES, areas, levels, rule, crossing_power, areas[0])
+    }
+
     fn areas(levels: usize) -> Vec<f64> {
         (0..levels)
             .map(|l| f64::from(level_squared(1.0, l)))
@@ -286,15 +297,7 @@ mod tests {
         });
         let t = 0.05 / (0.8 * 0.0484 * (16.0f64 / 15.0).sqrt() / 4.0);
         assert!(AGREEMENT_WHERE_CLIPPED < t && t < AGREEMENT, "{t}");
-        let whole = choose(
-            &sums,
-            BATCHES,
-            &a,
-            3,
-            RadiusRule::PerPoint,
-            DVec3::ZERO,
-            a[0],
-        );
+        let whole = whole_disc(&sums, &a, 3, RadiusRule::PerPoint, DVec3::ZERO);
         assert_eq!(whole.level, vec![0]);
         // The same crossings on a support that geometry cut to half the disc.
         let cut = choose(
@@ -314,15 +317,7 @@ mod tests {
     fn a_smooth_point_keeps_the_largest_disc_and_its_bias_is_small() {
         let a = areas(5);
         let sums = sums_for(&[2.0; 5], &a, BATCHES, wiggle(0.01));
-        let got = choose(
-            &sums,
-            BATCHES,
-            &a,
-            5,
-            RadiusRule::PerPoint,
-            DVec3::ZERO,
-            a[0],
-        );
+        let got = whole_disc(&sums, &a, 5, RadiusRule::PerPoint, DVec3::ZERO);
         assert_eq!(got.level, vec![0]);
         assert!((got.irradiance[0].x - 2.0).abs() < 0.02);
         assert!(got.bias[0].x < 0.05, "{}", got.bias[0]);
@@ -335,20 +330,12 @@ mod tests {
         let a = areas(5);
         let profile = [4.0, 2.5, 1.0, 1.0, 1.0];
         let sums = sums_for(&profile, &a, BATCHES, wiggle(0.002));
-        let got = choose(
-            &sums,
-            BATCHES,
-            &a,
-            5,
-            RadiusRule::PerPoint,
-            DVec3::ZERO,
-            a[0],
-        );
+        let got = whole_disc(&sums, &a, 5, RadiusRule::PerPoint, DVec3::ZERO);
         assert_eq!(got.level, vec![2]);
         assert!((got.irradiance[0].x - 1.0).abs() < 0.01);
         // The fixed rule keeps the paper's disc and says how far off it is: Richardson
         // from level 1, (4 − 2.5)·4/3 = 2.
-        let fixed = choose(&sums, BATCHES, &a, 5, RadiusRule::Fixed, DVec3::ZERO, a[0]);
+        let fixed = whole_disc(&sums, &a, 5, RadiusRule::Fixed, DVec3::ZERO);
         assert_eq!(fixed.level, vec![0]);
         assert!((fixed.bias[0].x - 2.0).abs() < 0.05, "{}", fixed.bias[0]);
         assert!((fixed.stated_error()[0].x - 2.0).abs() < 0.06);
@@ -361,7 +348,7 @@ mod tests {
         let c = 0.4;
         let profile: Vec<f64> = (0..4).map(|l| 1.0 + c * a[l]).collect();
         let sums = sums_for(&profile, &a, BATCHES, |_, _| 0.0);
-        let fixed = choose(&sums, BATCHES, &a, 4, RadiusRule::Fixed, DVec3::ZERO, a[0]);
+        let fixed = whole_disc(&sums, &a, 4, RadiusRule::Fixed, DVec3::ZERO);
         assert!((fixed.bias[0].x - c).abs() < 1e-9, "{}", fixed.bias[0]);
     }
 
@@ -378,15 +365,7 @@ mod tests {
                 DVec3::ZERO
             };
         }
-        let got = choose(
-            &sums,
-            BATCHES,
-            &a,
-            3,
-            RadiusRule::PerPoint,
-            DVec3::ZERO,
-            a[0],
-        );
+        let got = whole_disc(&sums, &a, 3, RadiusRule::PerPoint, DVec3::ZERO);
         assert_eq!(got.level, vec![0]);
     }
 
@@ -395,15 +374,7 @@ mod tests {
         // Batch sums b for b = 0..3 over area 1 in a run of 16 batches: estimates 16·b,
         // mean 24, sample sd 16·√(5/3), se sd/2.
         let sums: Vec<Vec<DVec3>> = (0..4).map(|b| vec![DVec3::splat(f64::from(b))]).collect();
-        let got = choose(
-            &sums,
-            BATCHES,
-            &[1.0],
-            1,
-            RadiusRule::PerPoint,
-            DVec3::ZERO,
-            1.0,
-        );
+        let got = whole_disc(&sums, &[1.0], 1, RadiusRule::PerPoint, DVec3::ZERO);
         assert!((got.irradiance[0].x - 24.0).abs() < 1e-9);
         let sd = 16.0 * (5.0f64 / 3.0).sqrt();
         assert!((got.standard_error[0].x - sd / 2.0).abs() < 1e-9);
@@ -415,29 +386,13 @@ mod tests {
         // the run's mean power would add, p̄·B/(A·k) = 0.5·16/(0.25·16).
         let a = [0.25];
         let sums = vec![vec![DVec3::ZERO]; BATCHES];
-        let got = choose(
-            &sums,
-            BATCHES,
-            &a,
-            1,
-            RadiusRule::Fixed,
-            DVec3::splat(0.5),
-            a[0],
-        );
+        let got = whole_disc(&sums, &a, 1, RadiusRule::Fixed, DVec3::splat(0.5));
         assert_eq!(got.irradiance[0], DVec3::ZERO);
         assert_eq!(got.standard_error[0], DVec3::splat(2.0));
         // A disc with plenty of crossings keeps its spread.
         let sums = sums_for(&[3.0], &a, BATCHES, wiggle(0.1));
-        let plain = choose(&sums, BATCHES, &a, 1, RadiusRule::Fixed, DVec3::ZERO, a[0]);
-        let floored = choose(
-            &sums,
-            BATCHES,
-            &a,
-            1,
-            RadiusRule::Fixed,
-            DVec3::splat(1e-3),
-            a[0],
-        );
+        let plain = whole_disc(&sums, &a, 1, RadiusRule::Fixed, DVec3::ZERO);
+        let floored = whole_disc(&sums, &a, 1, RadiusRule::Fixed, DVec3::splat(1e-3));
         assert_eq!(plain.standard_error, floored.standard_error);
     }
 
@@ -445,15 +400,7 @@ mod tests {
     fn one_level_estimates_no_bias() {
         let a = areas(1);
         let sums = sums_for(&[3.0], &a, BATCHES, wiggle(0.1));
-        let got = choose(
-            &sums,
-            BATCHES,
-            &a,
-            1,
-            RadiusRule::PerPoint,
-            DVec3::ZERO,
-            a[0],
-        );
+        let got = whole_disc(&sums, &a, 1, RadiusRule::PerPoint, DVec3::ZERO);
         assert!(got.bias[0].is_nan());
         assert_eq!(got.stated_error(), got.standard_error);
     }
